@@ -1,0 +1,1 @@
+"""The click application: one thin module per subcommand."""
