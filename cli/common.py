@@ -11,7 +11,9 @@ from mirrorfit.errors import MirrorfitError
 
 def common_options(func: Callable) -> Callable:
     """Add --seed, --config, --quiet and --debug."""
-    func = click.option("--debug", is_flag=True, help="Show tracebacks instead of error lines.")(func)
+    func = click.option("--debug", is_flag=True, help="Show tracebacks instead of error lines.")(
+        func
+    )
     func = click.option("--quiet", "-q", is_flag=True, help="No progress bar.")(func)
     func = click.option(
         "--config",
@@ -21,7 +23,7 @@ def common_options(func: Callable) -> Callable:
         help="TOML file overriding the defaults in configs/.",
     )(func)
     func = click.option(
-        "--seed", type=int, default=0, show_default=True, help="Seed for every random choice."
+        "--seed", type=int, default=None, show_default="0", help="Seed for every random choice."
     )(func)
     return func
 

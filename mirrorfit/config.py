@@ -66,7 +66,9 @@ def from_dict(cls: type[C], data: dict, where: str = "config", base: C | None = 
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
     if unknown:
-        raise ConfigError(f"{where}: unknown field {unknown[0]!r} (known: {', '.join(sorted(names))})")
+        raise ConfigError(
+            f"{where}: unknown field {unknown[0]!r} (known: {', '.join(sorted(names))})"
+        )
     current = base if base is not None else cls()
     changes = {}
     for key, value in data.items():

@@ -1,0 +1,1 @@
+"""Stages: `run(...)` over files, one module per subcommand."""
