@@ -1,4 +1,4 @@
-"""Errors the CLI turns into one `error:` line (everything else is a bug and keeps its traceback)."""
+"""Errors the CLI turns into one `error:` line; anything else is a bug and keeps its traceback."""
 
 
 class MirrorfitError(Exception):

@@ -28,7 +28,7 @@ class Skeleton:
         self.parents = np.asarray(self.parents, dtype=np.int64)
         self.offsets = np.asarray(self.offsets, dtype=np.float64).reshape(-1, 3)
         self.channels = [tuple(c) for c in self.channels]
-        self.end_sites = {int(k): np.asarray(v, dtype=np.float64) for k, v in self.end_sites.items()}
+        self.end_sites = {int(k): np.asarray(v, float) for k, v in self.end_sites.items()}
 
     @property
     def n_joints(self) -> int:
@@ -69,7 +69,7 @@ class Motion:
     frame_time: float
 
     def __post_init__(self) -> None:
-        self.values = np.asarray(self.values, dtype=np.float64).reshape(-1, self.skeleton.n_channels)
+        self.values = np.asarray(self.values, float).reshape(-1, self.skeleton.n_channels)
 
     @property
     def n_frames(self) -> int:

@@ -36,7 +36,7 @@ def _mirror_name(name: str) -> str | None:
 
 
 class _Pose:
-    """Per-joint Euler angles (F, 3) as (X, Y, Z) degrees, written into channel values at the end."""
+    """Per-joint Euler angles (F, J, 3) as X, Y, Z degrees; made into channel values at the end."""
 
     def __init__(self, skeleton: Skeleton, n_frames: int):
         self.skeleton = skeleton
