@@ -1,0 +1,35 @@
+"""Solver parameters shared by the Taichi solver and the numpy reference (SI units)."""
+
+from dataclasses import dataclass
+
+from mirrorfit.errors import ConfigError
+
+
+@dataclass
+class SolverParams:
+    gravity: tuple[float, float, float] = (0.0, -9.81, 0.0)  # m/s^2, world Y up
+    damping: float = 1.0  # 1/s: velocities lose this fraction per second (exponentially)
+    stretch_compliance: float = 0.0  # m/N per edge: 0 = inextensible
+    bend_compliance: float = 2.0  # m/N per bending pair: larger bends more easily
+    attach_compliance: float = 1e-4  # m/N pulling attached vertices to their joints
+    friction: float = 0.4  # Coulomb coefficient against the body
+    margin: float = 0.006  # m kept between cloth and capsule surfaces
+    max_speed: float = 12.0  # m/s velocity clamp
+    iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
+    collision_passes: int = 2  # push-out passes (overlapping capsules need more than one)
+
+    def validate(self) -> None:
+        for name in (
+            "damping",
+            "stretch_compliance",
+            "bend_compliance",
+            "attach_compliance",
+            "friction",
+            "margin",
+        ):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"solver.{name} must not be negative, got {getattr(self, name)}")
+        if self.max_speed <= 0:
+            raise ConfigError(f"solver.max_speed must be positive, got {self.max_speed}")
+        if self.iterations < 1 or self.collision_passes < 1:
+            raise ConfigError("solver.iterations and solver.collision_passes must be at least 1")

@@ -1,0 +1,172 @@
+"""A numpy reference of the XPBD substep, step for step as the Taichi kernels do it.
+
+Slow-ish and float64; it exists so tests can hold the kernels to the same physics. Coloured
+constraints are projected one colour at a time, vectorised within a colour (no vertex is shared
+there, so this equals the kernels' in-order sweep).
+"""
+
+import math
+
+import numpy as np
+
+from mirrorfit.cloth.capsules import Capsules
+from mirrorfit.cloth.mesh import GarmentMesh
+from mirrorfit.cloth.params import SolverParams
+
+
+class ReferenceSolver:
+    def __init__(self, mesh: GarmentMesh, capsules: Capsules, params: SolverParams):
+        self.mesh, self.capsules, self.params = mesh, capsules, params
+        self.x = mesh.rest.astype(np.float64).copy()
+        self.v = np.zeros_like(self.x)
+        self.track_pos = self.track_rot = None
+
+    def set_state(self, positions: np.ndarray, velocities: np.ndarray | None = None) -> None:
+        self.x = np.asarray(positions, np.float64).copy()
+        self.v = (
+            np.zeros_like(self.x) if velocities is None else np.asarray(velocities, float).copy()
+        )
+
+    def set_pose_track(self, world_pos: np.ndarray, world_rot: np.ndarray) -> None:
+        self.track_pos, self.track_rot = np.asarray(world_pos, float), np.asarray(world_rot, float)
+
+    def simulate(self, dt: float, substeps: int, damping: float | None = None) -> np.ndarray:
+        p = self.params
+        h = dt / substeps
+        decay = math.exp(-(p.damping if damping is None else damping) * h)
+        m = self.mesh
+        for s in range(1, substeps + 1):
+            a_prev, b_prev = self.capsules.world(self.track_pos[s - 1], self.track_rot[s - 1])
+            a, b = self.capsules.world(self.track_pos[s], self.track_rot[s])
+            rot = self.track_rot[s][m.attach_joint]
+            target = self.track_pos[s][m.attach_joint] + np.einsum(
+                "aij,aj->ai", rot, m.attach_offset
+            )
+            x_prev = self.x.copy()
+            free = m.inv_mass > 0
+            self.v[free] = self.v[free] * decay + np.asarray(p.gravity) * h
+            self.x[free] += self.v[free] * h
+            for it in range(p.iterations):
+                if it == 0:
+                    lam_s = np.zeros(len(m.stretch))
+                    lam_b = np.zeros(len(m.bend))
+                    lam_a = np.zeros(len(m.attach_vertex))
+                self._sweep(
+                    m.stretch, m.stretch_rest, m.stretch_colours, lam_s, p.stretch_compliance / h**2
+                )
+                self._sweep(m.bend, m.bend_rest, m.bend_colours, lam_b, p.bend_compliance / h**2)
+                self._attach(target, lam_a, p.attach_compliance / h**2)
+                self._tethers()
+            self._collide(x_prev, a, b, a_prev, b_prev)
+            finite = np.all(np.isfinite(self.x) & (np.abs(self.x) <= 1e4), axis=1)
+            prev_ok = np.all(np.isfinite(x_prev) & (np.abs(x_prev) <= 1e4), axis=1)
+            self.x[~finite] = np.where(prev_ok[:, None], x_prev, m.rest)[~finite]
+            vel = (self.x - x_prev) / h
+            vel[~finite] = 0.0
+            speed = np.linalg.norm(vel, axis=1)
+            fast = speed > p.max_speed
+            vel[fast] *= (p.max_speed / speed[fast])[:, None]
+            self.v = vel
+        return self.x.copy()
+
+    def _sweep(self, pairs, rest, colours, lam, alpha) -> None:
+        w = self.mesh.inv_mass
+        for lo, hi in zip(colours[:-1], colours[1:], strict=False):
+            i, j = pairs[lo:hi, 0], pairs[lo:hi, 1]
+            d = self.x[i] - self.x[j]
+            length = np.linalg.norm(d, axis=1)
+            ok = (w[i] + w[j] > 0) & (length > 1e-9)
+            dl = np.where(
+                ok, (rest[lo:hi] - length - alpha * lam[lo:hi]) / (w[i] + w[j] + alpha), 0.0
+            )
+            lam[lo:hi] += dl
+            n = d / np.maximum(length, 1e-9)[:, None]
+            self.x[i] += (w[i] * dl)[:, None] * n
+            self.x[j] -= (w[j] * dl)[:, None] * n
+
+    def _attach(self, target, lam, alpha) -> None:
+        m = self.mesh
+        idx = m.attach_vertex
+        w = m.inv_mass[idx]
+        pinned = w == 0
+        self.x[idx[pinned]] = target[pinned]
+        d = self.x[idx] - target
+        length = np.linalg.norm(d, axis=1)
+        ok = ~pinned & (length > 1e-9)
+        dl = np.where(ok, (-length - alpha * lam) / (w + alpha), 0.0)
+        lam += dl
+        self.x[idx] += (w * dl / np.maximum(length, 1e-9))[:, None] * d
+
+    def _tethers(self) -> None:
+        m = self.mesh
+        anchor = self.x[m.tether_anchor]
+        d = self.x[m.tether_vertex] - anchor
+        length = np.linalg.norm(d, axis=1)
+        over = length > m.tether_length
+        scale = np.where(over, m.tether_length / np.maximum(length, 1e-12), 1.0)
+        self.x[m.tether_vertex] = np.where(
+            over[:, None], anchor + d * scale[:, None], self.x[m.tether_vertex]
+        )
+
+    def _collide(self, x_prev, a, b, a_prev, b_prev) -> None:
+        p = self.params
+        c = self.capsules
+        free = np.flatnonzero(self.mesh.inv_mass > 0)
+        pos = self.x[free]
+        prev = x_prev[free]
+        pushed = np.zeros(len(free))
+        hit_k = np.full(len(free), -1)
+        hit_t = np.zeros(len(free))
+        hit_n = np.zeros((len(free), 3))
+        active = np.ones(len(free), bool)
+        axis = b - a
+        axis_prev = b_prev - a_prev
+        for pass_index in range(p.collision_passes):
+            rel = pos[:, None, :] - a[None]
+            t = np.clip(
+                np.einsum("nkc,kc->nk", rel, axis) / np.maximum((axis**2).sum(1), 1e-12), 0, 1
+            )
+            nearest = a[None] + t[..., None] * axis[None]
+            radius = c.radius_a[None] + t * (c.radius_b - c.radius_a)[None]
+            dist = np.linalg.norm(pos[:, None, :] - nearest, axis=-1) - radius - p.margin
+            k = np.argmin(dist, axis=1)
+            rows = np.arange(len(free))
+            best = dist[rows, k]
+            active &= best < 0
+            if not active.any():
+                break
+            sel = np.flatnonzero(active)
+            ks, ts = k[sel], t[sel, k[sel]]
+            best_c = nearest[sel, ks]
+            rel_c = pos[sel] - best_c
+            norm = np.linalg.norm(rel_c, axis=1)
+            n = rel_c / np.maximum(norm, 1e-9)[:, None]
+            n[norm < 1e-9] = (0.0, 1.0, 0.0)
+            r = radius[sel, ks]
+            if pass_index == 0:
+                tp = np.clip(
+                    np.einsum("nc,nc->n", prev[sel] - a_prev[ks], axis_prev[ks])
+                    / np.maximum((axis_prev[ks] ** 2).sum(1), 1e-12),
+                    0,
+                    1,
+                )
+                side = prev[sel] - (a_prev[ks] + tp[:, None] * axis_prev[ks])
+                r_prev = c.radius_a[ks] + tp * (c.radius_b[ks] - c.radius_a[ks])
+                side_norm = np.linalg.norm(side, axis=1)
+                flip = (side_norm >= r_prev) & (np.einsum("nc,nc->n", side, n) < 0)
+                n[flip] = side[flip] / side_norm[flip, None]
+            pos[sel] = best_c + n * (r + p.margin)[:, None]
+            pushed[sel] += -best[sel]
+            hit_k[sel], hit_t[sel], hit_n[sel] = ks, ts, n
+        hit = np.flatnonzero(hit_k >= 0)
+        if len(hit) and p.friction > 0:
+            k, t, n = hit_k[hit], hit_t[hit, None], hit_n[hit]
+            moved = (a[k] + t * (b[k] - a[k])) - (a_prev[k] + t * (b_prev[k] - a_prev[k]))
+            rel = (pos[hit] - prev[hit]) - moved
+            tangent = rel - np.einsum("nc,nc->n", rel, n)[:, None] * n
+            slide = np.linalg.norm(tangent, axis=1)
+            limit = p.friction * pushed[hit]
+            scale = np.where(slide <= limit, 1.0, limit / np.maximum(slide, 1e-12))
+            scale[slide <= 1e-12] = 0.0
+            pos[hit] -= tangent * scale[:, None]
+        self.x[free] = pos

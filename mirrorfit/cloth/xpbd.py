@@ -1,0 +1,365 @@
+"""XPBD cloth solver in Taichi: small steps, one kernel per physical step.
+
+Per substep: colliders and attachment targets from the substep's interpolated pose, predict
+(gravity, damping), distance constraints (stretch, bending) by coloured Gauss-Seidel, attachments,
+long-range tethers, capsule collisions with friction, then velocities with a clamp and a NaN
+guard. No kernel adds floats atomically, so a run is the same bit for bit every time; on a CPU
+the coloured sweeps run in order in one task (same numbers as colour by colour, less overhead).
+
+`ti.init` is the caller's business (mirrorfit.cloth.backend.init_taichi).
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from mirrorfit.cloth.capsules import Capsules
+from mirrorfit.cloth.mesh import GarmentMesh
+from mirrorfit.cloth.params import SolverParams
+
+_BIG = 1e30
+_MAX_COORD = 1e4  # metres: beyond this a vertex is treated like a NaN
+
+
+def _is_cpu() -> bool:
+    return ti.lang.impl.current_cfg().arch in (ti.x64, ti.arm64)
+
+
+@ti.func
+def _finite3(p):
+    # Bit test of the exponent, immune to fast-math assumptions about NaN.
+    ok = True
+    for c in ti.static(range(3)):
+        bits = ti.bit_cast(p[c], ti.u32)
+        if (bits & ti.u32(0x7F800000)) == ti.u32(0x7F800000) or ti.abs(p[c]) > _MAX_COORD:
+            ok = False
+    return ok
+
+
+@ti.data_oriented
+class XPBDSolver:
+    """Upload a garment and its capsules once; per frame, `set_pose_track` then `simulate`.
+
+    Everything is in metres and seconds. Joint poses are world positions and rotations of the
+    skeleton's joints (the ones that carry capsules and attachments).
+    """
+
+    def __init__(
+        self,
+        mesh: GarmentMesh,
+        capsules: Capsules,
+        n_joints: int,
+        params: SolverParams,
+        max_substeps: int = 32,
+        serial: bool | None = None,
+    ):
+        params.validate()
+        self.params = params
+        self.mesh = mesh
+        self.n_vertices = mesh.n_vertices
+        self.n_joints = n_joints
+        self.max_substeps = max_substeps
+        self.serial = _is_cpu() if serial is None else serial
+        self.stretch_colours = [int(c) for c in mesh.stretch_colours]
+        self.bend_colours = [int(c) for c in mesh.bend_colours]
+        self.n_stretch = len(mesh.stretch)
+        self.n_bend = len(mesh.bend)
+        self.n_attach = len(mesh.attach_vertex)
+        self.n_tether = len(mesh.tether_vertex)
+        self.n_capsules = capsules.n
+
+        def vec(n):
+            return ti.Vector.field(3, ti.f32, max(n, 1))
+
+        def scalar(n, dtype=ti.f32):
+            return ti.field(dtype, max(n, 1))
+
+        v = self.n_vertices
+        self.x, self.x_prev, self.v, self.rest = vec(v), vec(v), vec(v), vec(v)
+        self.inv_mass = scalar(v)
+        self.stretch_pair = ti.Vector.field(2, ti.i32, max(self.n_stretch, 1))
+        self.stretch_rest, self.stretch_lambda = scalar(self.n_stretch), scalar(self.n_stretch)
+        self.bend_pair = ti.Vector.field(2, ti.i32, max(self.n_bend, 1))
+        self.bend_rest, self.bend_lambda = scalar(self.n_bend), scalar(self.n_bend)
+        a = self.n_attach
+        self.att_vertex, self.att_joint = scalar(a, ti.i32), scalar(a, ti.i32)
+        self.att_offset, self.att_target, self.att_lambda = vec(a), vec(a), scalar(a)
+        t = self.n_tether
+        self.teth_vertex, self.teth_anchor = scalar(t, ti.i32), scalar(t, ti.i32)
+        self.teth_length = scalar(t)
+        k = self.n_capsules
+        self.cap_joint = scalar(k, ti.i32)
+        self.cap_la, self.cap_lb = vec(k), vec(k)
+        self.cap_ra, self.cap_rb = scalar(k), scalar(k)
+        self.cap_a, self.cap_b, self.cap_a_prev, self.cap_b_prev = vec(k), vec(k), vec(k), vec(k)
+        # pose[s, j]: joint j at substep boundary s of the current frame, [R | p] as 3x4.
+        self.pose = ti.Matrix.field(3, 4, ti.f32, (max_substeps + 1, max(n_joints, 1)))
+        self.guard_events = ti.field(ti.i32, ())
+
+        def put(field, array, dtype=np.float32):
+            array = np.asarray(array, dtype)
+            if len(array):
+                full = np.zeros((field.shape[0],) + array.shape[1:], dtype)
+                full[: len(array)] = array
+                field.from_numpy(full)
+
+        put(self.inv_mass, mesh.inv_mass)
+        put(self.rest, mesh.rest)
+        put(self.stretch_pair, mesh.stretch, np.int32)
+        put(self.stretch_rest, mesh.stretch_rest)
+        put(self.bend_pair, mesh.bend, np.int32)
+        put(self.bend_rest, mesh.bend_rest)
+        put(self.att_vertex, mesh.attach_vertex, np.int32)
+        put(self.att_joint, mesh.attach_joint, np.int32)
+        put(self.att_offset, mesh.attach_offset)
+        put(self.teth_vertex, mesh.tether_vertex, np.int32)
+        put(self.teth_anchor, mesh.tether_anchor, np.int32)
+        put(self.teth_length, mesh.tether_length)
+        put(self.cap_joint, capsules.joint, np.int32)
+        put(self.cap_la, capsules.local_a)
+        put(self.cap_lb, capsules.local_b)
+        put(self.cap_ra, capsules.radius_a)
+        put(self.cap_rb, capsules.radius_b)
+        self._pose_buffer = np.zeros((max_substeps + 1, max(n_joints, 1), 3, 4), np.float32)
+        self._pose_substeps = 0
+        self.set_state(mesh.rest)
+
+    # ----------------------------------------------------------------- host side
+
+    def set_state(self, positions: np.ndarray, velocities: np.ndarray | None = None) -> None:
+        """Place the garment (V, 3) with the given velocities (zero by default)."""
+        x = np.asarray(positions, np.float32).reshape(self.n_vertices, 3)
+        vel = np.zeros_like(x) if velocities is None else np.asarray(velocities, np.float32)
+        self.x.from_numpy(x)
+        self.x_prev.from_numpy(x)
+        self.v.from_numpy(vel.reshape(self.n_vertices, 3))
+
+    def positions(self) -> np.ndarray:
+        return self.x.to_numpy()[: self.n_vertices]
+
+    def velocities(self) -> np.ndarray:
+        return self.v.to_numpy()[: self.n_vertices]
+
+    def set_pose_track(self, world_pos: np.ndarray, world_rot: np.ndarray) -> None:
+        """Joint poses at the frame's substep boundaries: (S + 1, J, 3) and (S + 1, J, 3, 3).
+
+        Row 0 is the pose at the start of the frame, row S the pose at its end.
+        """
+        steps = world_pos.shape[0] - 1
+        if steps < 1 or steps > self.max_substeps:
+            raise ValueError(
+                f"a pose track needs 2 to {self.max_substeps + 1} rows, got {steps + 1}"
+            )
+        self._pose_buffer[: steps + 1, : self.n_joints, :, :3] = world_rot
+        self._pose_buffer[: steps + 1, : self.n_joints, :, 3] = world_pos
+        self.pose.from_numpy(self._pose_buffer)
+        self._pose_substeps = steps
+
+    def simulate(self, dt: float, substeps: int, damping: float | None = None) -> np.ndarray:
+        """Advance one frame of `dt` seconds in `substeps` steps; return positions (V, 3) float32.
+
+        The pose track set last must have `substeps + 1` rows. `damping` overrides the
+        parameter's (e.g. a heavier one while settling).
+        """
+        if substeps != self._pose_substeps:
+            raise ValueError(f"the pose track has {self._pose_substeps} substeps, not {substeps}")
+        p = self.params
+        h = dt / substeps
+        decay = math.exp(-(p.damping if damping is None else damping) * h)
+        stretch_alpha = p.stretch_compliance / (h * h)
+        bend_alpha = p.bend_compliance / (h * h)
+        attach_alpha = p.attach_compliance / (h * h)
+        gx, gy, gz = (float(g) for g in p.gravity)
+        for s in range(1, substeps + 1):
+            self._place_colliders(s)
+            self._predict(h, gx, gy, gz, decay)
+            for it in range(p.iterations):
+                first = 1 if it == 0 else 0
+                self._sweep(
+                    self.stretch_pair, self.stretch_rest, self.stretch_lambda,
+                    self.stretch_colours, stretch_alpha, first,
+                )  # fmt: skip
+                self._sweep(
+                    self.bend_pair, self.bend_rest, self.bend_lambda,
+                    self.bend_colours, bend_alpha, first,
+                )  # fmt: skip
+                self._solve_attachments(attach_alpha, first)
+                self._solve_tethers()
+            self._collide(p.margin, p.friction, p.collision_passes)
+            self._finish(h, p.max_speed)
+        return self.positions()
+
+    def _sweep(self, pairs, rest, lam, colours: list[int], alpha: float, first: int) -> None:
+        if colours[-1] == 0:
+            return
+        if self.serial:
+            self._solve_distance(pairs, rest, lam, 0, colours[-1], alpha, first, True)
+            return
+        for lo, hi in zip(colours[:-1], colours[1:], strict=False):
+            self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, False)
+
+    @property
+    def guard_count(self) -> int:
+        """How many vertex updates the NaN guard has undone so far."""
+        return int(self.guard_events[None])
+
+    # ----------------------------------------------------------------- kernels
+
+    @ti.kernel
+    def _place_colliders(self, s: ti.i32):
+        for k in range(self.n_capsules):
+            j = self.cap_joint[k]
+            m0, m1 = self.pose[s - 1, j], self.pose[s, j]
+            r0 = ti.Matrix([[m0[r, c] for c in range(3)] for r in range(3)])
+            r1 = ti.Matrix([[m1[r, c] for c in range(3)] for r in range(3)])
+            p0 = ti.Vector([m0[0, 3], m0[1, 3], m0[2, 3]])
+            p1 = ti.Vector([m1[0, 3], m1[1, 3], m1[2, 3]])
+            self.cap_a_prev[k] = p0 + r0 @ self.cap_la[k]
+            self.cap_b_prev[k] = p0 + r0 @ self.cap_lb[k]
+            self.cap_a[k] = p1 + r1 @ self.cap_la[k]
+            self.cap_b[k] = p1 + r1 @ self.cap_lb[k]
+        for a in range(self.n_attach):
+            m = self.pose[s, self.att_joint[a]]
+            rot = ti.Matrix([[m[r, c] for c in range(3)] for r in range(3)])
+            self.att_target[a] = ti.Vector([m[0, 3], m[1, 3], m[2, 3]]) + rot @ self.att_offset[a]
+
+    @ti.kernel
+    def _predict(self, h: ti.f32, gx: ti.f32, gy: ti.f32, gz: ti.f32, decay: ti.f32):
+        g = ti.Vector([gx, gy, gz])
+        for i in range(self.n_vertices):
+            self.x_prev[i] = self.x[i]
+            if self.inv_mass[i] > 0.0:
+                self.v[i] = self.v[i] * decay + g * h
+                self.x[i] = self.x[i] + self.v[i] * h
+
+    @ti.kernel
+    def _solve_distance(
+        self,
+        pairs: ti.template(),
+        rest: ti.template(),
+        lam: ti.template(),
+        lo: ti.i32,
+        hi: ti.i32,
+        alpha: ti.f32,
+        first: ti.i32,
+        serial: ti.template(),
+    ):
+        ti.loop_config(serialize=serial)
+        for c in range(lo, hi):
+            i, j = pairs[c][0], pairs[c][1]
+            wi, wj = self.inv_mass[i], self.inv_mass[j]
+            w = wi + wj
+            d = self.x[i] - self.x[j]
+            length = d.norm()
+            if w > 0.0 and length > 1e-9:
+                l0 = 0.0 if first else lam[c]
+                dl = (rest[c] - length - alpha * l0) / (w + alpha)
+                lam[c] = l0 + dl
+                n = d / length
+                self.x[i] = self.x[i] + wi * dl * n
+                self.x[j] = self.x[j] - wj * dl * n
+
+    @ti.kernel
+    def _solve_attachments(self, alpha: ti.f32, first: ti.i32):
+        for a in range(self.n_attach):
+            i = self.att_vertex[a]
+            w = self.inv_mass[i]
+            if w == 0.0:
+                self.x[i] = self.att_target[a]
+            else:
+                d = self.x[i] - self.att_target[a]
+                length = d.norm()
+                if length > 1e-9:
+                    l0 = 0.0 if first else self.att_lambda[a]
+                    dl = (-length - alpha * l0) / (w + alpha)
+                    self.att_lambda[a] = l0 + dl
+                    self.x[i] = self.x[i] + w * dl * d / length
+
+    @ti.kernel
+    def _solve_tethers(self):
+        for t in range(self.n_tether):
+            i = self.teth_vertex[t]
+            anchor = self.x[self.teth_anchor[t]]
+            d = self.x[i] - anchor
+            length = d.norm()
+            if length > self.teth_length[t]:
+                self.x[i] = anchor + d * (self.teth_length[t] / length)
+
+    @ti.func
+    def _nearest_on(self, k, p, prev: ti.template()):
+        a, b = self.cap_a[k], self.cap_b[k]
+        if ti.static(prev):
+            a, b = self.cap_a_prev[k], self.cap_b_prev[k]
+        axis = b - a
+        t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
+        return a + t * axis, t
+
+    @ti.kernel
+    def _collide(self, margin: ti.f32, friction: ti.f32, passes: ti.i32):
+        for i in range(self.n_vertices):
+            if self.inv_mass[i] > 0.0:
+                p = self.x[i]
+                pushed = 0.0
+                hit_k, hit_t = -1, 0.0
+                hit_n = ti.Vector([0.0, 0.0, 0.0])
+                for pass_index in range(passes):
+                    best, best_k, best_t = _BIG, -1, 0.0
+                    best_c = ti.Vector([0.0, 0.0, 0.0])
+                    for k in range(self.n_capsules):
+                        c, t = self._nearest_on(k, p, False)
+                        r = self.cap_ra[k] + t * (self.cap_rb[k] - self.cap_ra[k])
+                        dist = (p - c).norm() - r - margin
+                        if dist < best:
+                            best, best_k, best_t, best_c = dist, k, t, c
+                    if best >= 0.0:
+                        break
+                    rel = p - best_c
+                    n = rel / ti.max(rel.norm(), 1e-9)
+                    if rel.norm() < 1e-9:
+                        n = ti.Vector([0.0, 1.0, 0.0])
+                    r = self.cap_ra[best_k] + best_t * (self.cap_rb[best_k] - self.cap_ra[best_k])
+                    if pass_index == 0:
+                        # Came from outside the capsule's previous place but now beyond its
+                        # axis: a fast limb overtook the vertex. Push it back out its own side.
+                        c_prev, t_prev = self._nearest_on(best_k, self.x_prev[i], True)
+                        side = self.x_prev[i] - c_prev
+                        r_prev = self.cap_ra[best_k] + t_prev * (
+                            self.cap_rb[best_k] - self.cap_ra[best_k]
+                        )
+                        if side.norm() >= r_prev and side.dot(n) < 0.0:
+                            n = side / side.norm()
+                    p = best_c + n * (r + margin)
+                    pushed += -best
+                    hit_k, hit_t, hit_n = best_k, best_t, n
+                if hit_k >= 0 and friction > 0.0:
+                    k = hit_k
+                    moved = (self.cap_a[k] + hit_t * (self.cap_b[k] - self.cap_a[k])) - (
+                        self.cap_a_prev[k] + hit_t * (self.cap_b_prev[k] - self.cap_a_prev[k])
+                    )
+                    rel = (p - self.x_prev[i]) - moved
+                    tangent = rel - rel.dot(hit_n) * hit_n
+                    slide = tangent.norm()
+                    if slide > 1e-12:
+                        limit = friction * pushed
+                        if slide <= limit:
+                            p = p - tangent
+                        else:
+                            p = p - tangent * (limit / slide)
+                self.x[i] = p
+
+    @ti.kernel
+    def _finish(self, h: ti.f32, max_speed: ti.f32):
+        for i in range(self.n_vertices):
+            p = self.x[i]
+            if not _finite3(p):
+                # Undo the substep; the rest shape stands in if the start was bad already.
+                self.x[i] = self.x_prev[i] if _finite3(self.x_prev[i]) else self.rest[i]
+                self.v[i] = ti.Vector([0.0, 0.0, 0.0])
+                self.guard_events[None] += 1
+            else:
+                vel = (p - self.x_prev[i]) / h
+                speed = vel.norm()
+                if speed > max_speed:
+                    vel = vel * (max_speed / speed)
+                self.v[i] = vel

@@ -1,0 +1,221 @@
+"""The XPBD kernels against the numpy reference, and the behaviour a user relies on."""
+
+import numpy as np
+import pytest
+
+from mirrorfit.cloth.backend import init_taichi
+from mirrorfit.cloth.capsules import Capsules, body_distance
+from mirrorfit.cloth.mesh import (
+    bending_pairs,
+    build_garment_mesh,
+    colour_constraints,
+    edge_strain,
+    unique_edges,
+)
+from mirrorfit.cloth.params import SolverParams
+from mirrorfit.cloth.reference import ReferenceSolver
+
+DT = 1.0 / 30.0
+
+
+@pytest.fixture(scope="module", autouse=True)
+def taichi_cpu():
+    init_taichi("cpu")
+
+
+def grid(nu: int, nv: int, size: float = 0.5, height: float = 0.3):
+    u, v = np.meshgrid(np.linspace(0, 1, nu), np.linspace(0, 1, nv), indexing="ij")
+    rest = np.stack([(u - 0.5) * size, np.full_like(u, height), (v - 0.5) * size], -1)
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    a, b, c, d = (
+        idx[:-1, :-1].ravel(),
+        idx[1:, :-1].ravel(),
+        idx[1:, 1:].ravel(),
+        idx[:-1, 1:].ravel(),
+    )
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    uv = np.stack([u, v], -1).reshape(-1, 2)
+    return rest.reshape(-1, 3), faces, uv[faces]
+
+
+def sheet(n: int = 10, pin: bool = True, held: bool = True):
+    """A sheet held at two corners by joint 0 (or loose), above a horizontal tapered capsule."""
+    rest, faces, face_uvs = grid(n, n)
+    corners = np.array([0, n - 1]) if held else np.zeros(0, int)
+    mesh = build_garment_mesh(
+        rest,
+        faces,
+        face_uvs,
+        corners,
+        np.zeros(len(corners), int),
+        rest[corners],
+        pin_attachments=pin,
+    )
+    capsules = Capsules(
+        np.array([0]), np.array([[-0.4, 0.1, 0.05]]), np.array([[0.4, 0.1, 0.0]]),
+        np.array([0.08]), np.array([0.06]),
+    )  # fmt: skip
+    return mesh, capsules
+
+
+def tube(n_around: int = 16, n_along: int = 12, radius: float = 0.07, length: float = 0.4):
+    """An open cylinder along X around a capsule of radius 0.05, held at one end ring."""
+    ang, s = np.meshgrid(
+        np.linspace(0, 2 * np.pi, n_around, endpoint=False),
+        np.linspace(0, 1, n_along),
+        indexing="ij",
+    )
+    rest = np.stack(
+        [s * length - length / 2, radius * np.cos(ang), radius * np.sin(ang)], -1
+    ).reshape(-1, 3)
+    idx = np.arange(n_around * n_along).reshape(n_around, n_along)
+    nxt = np.roll(idx, -1, axis=0)
+    a, b, c, d = idx[:, :-1].ravel(), nxt[:, :-1].ravel(), nxt[:, 1:].ravel(), idx[:, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    face_uvs = np.stack([ang / (2 * np.pi), s], -1).reshape(-1, 2)[faces]
+    wraps = face_uvs[..., 0].max(1) - face_uvs[..., 0].min(1) > 0.5
+    face_uvs[..., 0] += wraps[:, None] & (face_uvs[..., 0] < 0.5)  # the seam: u runs on to 1
+    ring = idx[:, 0]
+    mesh = build_garment_mesh(rest, faces, face_uvs, ring, np.zeros(len(ring), int), rest[ring])
+    capsules = Capsules(
+        np.array([0]),
+        np.array([[-0.3, 0, 0]]),
+        np.array([[0.3, 0, 0]]),
+        np.array([0.05]),
+        np.array([0.05]),
+    )
+    return mesh, capsules
+
+
+def still_track(substeps: int, shift=(0.0, 0.0, 0.0), start=(0.0, 0.0, 0.0)):
+    frac = np.linspace(0, 1, substeps + 1)[:, None]
+    pos = (np.asarray(start) + frac * np.asarray(shift))[:, None, :]
+    rot = np.tile(np.eye(3), (substeps + 1, 1, 1, 1))
+    return pos, rot
+
+
+def solver(mesh, capsules, params=None, **kw):
+    from mirrorfit.cloth.xpbd import XPBDSolver
+
+    return XPBDSolver(mesh, capsules, 1, params or SolverParams(), max_substeps=8, **kw)
+
+
+def run(sim, frames: int, substeps: int = 4, velocity=(0.0, 0.0, 0.0)):
+    velocity = np.asarray(velocity)
+    out = []
+    for f in range(frames):
+        pos, rot = still_track(substeps, velocity * DT, velocity * DT * f)
+        sim.set_pose_track(pos, rot)
+        out.append(sim.simulate(DT, substeps))
+    return np.array(out)
+
+
+def test_topology_of_a_grid():
+    rest, faces, _ = grid(4, 5)
+    edges = unique_edges(faces)
+    assert len(edges) == 3 * 5 + 4 * 4 + 3 * 4  # along u, along v, diagonals
+    assert len(bending_pairs(faces)) == len(edges) - 2 * (3 + 4)  # interior edges only
+    order, offsets = colour_constraints(edges, len(rest))
+    coloured = edges[order]
+    for lo, hi in zip(offsets[:-1], offsets[1:], strict=False):
+        members = coloured[lo:hi].ravel()
+        assert len(np.unique(members)) == len(members), "a colour shares a vertex"
+
+
+def test_render_mesh_is_a_finer_copy_with_seams():
+    mesh, _ = tube()
+    render = mesh.render
+    assert render.n_vertices > 3 * mesh.n_vertices
+    assert len(render.faces) == 4 * len(mesh.faces)
+    pts = render.positions(mesh.rest)
+    # Midpoints of a circle's chords lie inside it, never outside; corners lie on it.
+    radius = np.linalg.norm(pts[:, 1:], axis=1)
+    assert radius.max() <= 0.07 + 1e-9 and radius.min() > 0.06
+    # The UV seam of the tube duplicates points with different UVs.
+    keys = np.round(pts, 9)
+    _, counts = np.unique(keys, axis=0, return_counts=True)
+    assert counts.max() == 2
+
+
+def test_tethers_never_bind_at_rest():
+    mesh, _ = sheet()
+    d = np.linalg.norm(mesh.rest[mesh.tether_vertex] - mesh.rest[mesh.tether_anchor], axis=1)
+    assert np.all(d <= mesh.tether_length)
+    assert len(mesh.tether_vertex) == mesh.n_vertices - 2
+
+
+@pytest.mark.parametrize("pin", [True, False])
+def test_kernels_match_the_numpy_reference(pin):
+    mesh, capsules = sheet(pin=pin)
+    params = SolverParams(iterations=2, bend_compliance=1e-3, attach_compliance=1e-5)
+    sim = solver(mesh, capsules, params)
+    ref = ReferenceSolver(mesh, capsules, params)
+    for f in range(12):
+        pos, rot = still_track(4, (0.0, 0.03, 0.01), (0.0, 0.03 * f, 0.01 * f))
+        sim.set_pose_track(pos, rot)
+        ref.set_pose_track(pos, rot)
+        got, want = sim.simulate(DT, 4), ref.simulate(DT, 4)
+    assert np.abs(want - mesh.rest).max() > 0.1  # it moved, and hit the capsule
+    assert np.abs(got - want).max() < 1e-4
+
+
+def test_colour_parallel_sweeps_equal_the_in_order_sweep_bit_for_bit():
+    mesh, capsules = sheet(12)
+    a = run(solver(mesh, capsules, serial=True), 10)
+    b = run(solver(mesh, capsules, serial=False), 10)
+    assert np.array_equal(a, b)
+
+
+def test_same_inputs_same_result_bit_for_bit():
+    mesh, capsules = sheet(12)
+    assert np.array_equal(run(solver(mesh, capsules), 8), run(solver(mesh, capsules), 8))
+
+
+def test_draped_sheet_rests_on_the_capsule_without_stretching():
+    mesh, capsules = sheet(12)
+    frames = run(solver(mesh, capsules, SolverParams(iterations=2)), 40, substeps=8)
+    a, b = capsules.world(np.zeros((1, 3)), np.eye(3)[None])
+    dist = body_distance(frames[-1], a, b, capsules.radius_a, capsules.radius_b)
+    assert dist.min() > 0.0  # outside the capsule by its margin
+    assert frames[-1][:, 1].min() < 0.0  # and draped down past it
+    assert edge_strain(frames[-1], mesh.stretch, mesh.stretch_rest).max() < 0.1
+
+
+def test_fast_capsule_pushes_a_sleeve_instead_of_tunnelling():
+    mesh, capsules = tube()
+    sim = solver(mesh, capsules, SolverParams(gravity=(0.0, 0.0, 0.0)))
+    substeps, speed = 6, np.array([0.0, 0.0, 4.0])  # 4 m/s sideways, 13 cm a frame
+    for f in range(10):
+        pos, rot = still_track(substeps, speed * DT, speed * DT * f)
+        sim.set_pose_track(pos, rot)
+        x = sim.simulate(DT, substeps)
+        a, b = capsules.world(pos[-1], rot[-1])
+        dist = body_distance(x, a, b, capsules.radius_a, capsules.radius_b)
+        assert (dist < -0.005).mean() <= 0.005
+    assert x[:, 2].mean() > 1.0  # carried along
+
+
+def test_friction_drags_cloth_lying_on_a_moving_limb():
+    mesh, capsules = sheet(10, held=False)
+    carried = {}
+    for friction in (0.0, 0.8):
+        sim = solver(mesh, capsules, SolverParams(friction=friction))
+        run(sim, 20)  # drape it over the capsule
+        frames = run(sim, 10, velocity=(0.5, 0.0, 0.0))  # the capsule slides along its axis
+        carried[friction] = frames[-1][:, 0].mean() - frames[0][:, 0].mean()
+    assert carried[0.8] > 0.05
+    assert abs(carried[0.0]) < 0.5 * carried[0.8]
+
+
+def test_nan_guard_and_velocity_clamp():
+    mesh, capsules = sheet(8)
+    sim = solver(mesh, capsules, SolverParams(max_speed=5.0))
+    x = mesh.rest.copy()
+    x[10] = np.nan
+    v = np.zeros_like(x)
+    v[20] = (0.0, 300.0, 0.0)
+    sim.set_state(x, v)
+    out = run(sim, 3)
+    assert np.isfinite(out).all()
+    assert sim.guard_count > 0
+    assert np.linalg.norm(sim.velocities(), axis=1).max() <= 5.0 + 1e-3
