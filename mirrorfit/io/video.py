@@ -1,0 +1,157 @@
+"""Video files: H.264 (yuv420p, browser-playable) out, video files or image folders in.
+
+Frames are streamed one at a time; ffmpeg (shipped by imageio-ffmpeg) runs as its own process,
+so encoding overlaps with whatever produces the frames.
+"""
+
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import imageio_ffmpeg
+import numpy as np
+
+from mirrorfit.errors import InputError, OutputError
+
+VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".m4v")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+class VideoWriter:
+    """Write RGB frames (H, W, 3) uint8 to an H.264 file, atomically.
+
+    The file is encoded under a temporary name beside `path` and renamed when the `with`
+    block ends without an error; on an error the partial file is removed.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        fps: float,
+        size: tuple[int, int],
+        crf: int = 20,
+        preset: str = "veryfast",
+        threads: int = 0,
+    ):
+        self.path = Path(path)
+        self.fps = float(fps)
+        self.size = (int(size[0]), int(size[1]))
+        if self.size[0] % 2 or self.size[1] % 2:
+            raise ValueError(f"H.264 yuv420p needs an even frame size, got {self.size}")
+        self.crf = int(crf)
+        self.preset = preset
+        self.threads = int(threads)
+        self.frames_written = 0
+        self._gen = None
+        self._tmp: Path | None = None
+
+    def __enter__(self) -> "VideoWriter":
+        parent = self.path.parent
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(
+                prefix=f".{self.path.stem}.", suffix=f".partial{self.path.suffix}", dir=parent
+            )
+        except OSError as exc:
+            raise OutputError(f"cannot write in {parent}: {exc.strerror or exc}") from exc
+        os.close(fd)
+        umask = os.umask(0o022)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # ffmpeg keeps mkstemp's private mode otherwise
+        self._tmp = Path(tmp)
+        output_params = ["-preset", self.preset, "-crf", str(self.crf), "-movflags", "+faststart"]
+        if self.threads:
+            output_params += ["-threads", str(self.threads)]
+        self._gen = imageio_ffmpeg.write_frames(
+            str(self._tmp),
+            self.size,
+            pix_fmt_in="rgb24",
+            pix_fmt_out="yuv420p",
+            fps=self.fps,
+            quality=None,
+            codec="libx264",
+            macro_block_size=1,
+            ffmpeg_log_level="error",
+            output_params=output_params,
+        )
+        self._gen.send(None)
+        return self
+
+    def write(self, frame: np.ndarray) -> None:
+        frame = np.asarray(frame)
+        if frame.shape != (self.size[1], self.size[0], 3) or frame.dtype != np.uint8:
+            raise ValueError(
+                f"frame must be ({self.size[1]}, {self.size[0]}, 3) uint8, got "
+                f"{frame.shape} {frame.dtype}"
+            )
+        try:
+            self._gen.send(np.ascontiguousarray(frame))
+        except OSError as exc:
+            raise OutputError(f"ffmpeg stopped while writing {self.path}: {exc}") from exc
+        self.frames_written += 1
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        gen, self._gen = self._gen, None
+        tmp, self._tmp = self._tmp, None
+        try:
+            if gen is not None:
+                gen.close()  # waits for ffmpeg to finish the file
+            if exc_type is None:
+                if self.frames_written == 0:
+                    raise OutputError(f"no frames to write to {self.path}")
+                if not tmp.exists() or tmp.stat().st_size == 0:
+                    raise OutputError(f"ffmpeg failed to write {self.path}")
+                os.replace(tmp, self.path)
+        finally:
+            if tmp is not None and tmp.exists():
+                tmp.unlink()
+
+
+def _image_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+
+
+def read_frames(source: str | Path) -> Iterator[np.ndarray]:
+    """Yield RGB frames (H, W, 3) uint8 of a video file or a folder of PNG/JPEG images."""
+    source = Path(source)
+    if source.is_dir():
+        files = _image_files(source)
+        if not files:
+            raise InputError(source, "no PNG or JPEG frames in this folder")
+        for path in files:
+            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if image is None:
+                raise InputError(path, "not a readable image")
+            yield cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+        return
+    if not source.is_file():
+        raise InputError(source, "no such video file or frame folder")
+    try:
+        reader = imageio_ffmpeg.read_frames(str(source))
+        meta = next(reader)
+    except (OSError, RuntimeError, StopIteration) as exc:
+        raise InputError(source, f"not a readable video ({str(exc).splitlines()[0]})") from None
+    width, height = meta["size"]
+    try:
+        for raw in reader:
+            yield np.frombuffer(raw, dtype=np.uint8).reshape(height, width, 3)
+    except (OSError, RuntimeError) as exc:
+        raise InputError(source, f"video ended with an error ({exc})") from None
+    finally:
+        reader.close()
+
+
+def video_fps(source: str | Path) -> float | None:
+    """Frames per second of a video file (None for image folders)."""
+    source = Path(source)
+    if source.is_dir():
+        return None
+    try:
+        reader = imageio_ffmpeg.read_frames(str(source))
+        meta = next(reader)
+        reader.close()
+    except (OSError, RuntimeError, StopIteration) as exc:
+        raise InputError(source, f"not a readable video ({exc})") from None
+    return float(meta.get("fps") or 0.0) or None

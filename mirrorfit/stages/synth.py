@@ -1,0 +1,339 @@
+"""`synth`: render a skinned body in a marker suit, driven by a BVH, through a fitted camera.
+
+Writes into one folder (atomically): video.mp4 (H.264), masks/NNNNNN.png (exact, from the
+same render), pose.bvh (the motion as rendered, one frame per video frame), camera.json and
+meta.json. Frames are streamed: the GPU (or llvmpipe) renders frame k while ffmpeg encodes
+earlier frames in its own process and a small thread pool writes mask PNGs.
+"""
+
+import json
+import time
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import imageio_ffmpeg
+import moderngl
+import numpy as np
+
+import mirrorfit
+from mirrorfit.body import build_body, guess_unit_cm, skinning_matrices
+from mirrorfit.config import to_dict
+from mirrorfit.errors import ConfigError, InputError
+from mirrorfit.io.atomic import atomic_dir
+from mirrorfit.io.bvh import read_bvh, write_bvh
+from mirrorfit.io.camera import Camera, write_camera
+from mirrorfit.io.masks import write_mask
+from mirrorfit.io.video import VideoWriter
+from mirrorfit.progress import Progress, no_progress
+from mirrorfit.render import FrameLook, SuitRenderer, renderer_name
+from mirrorfit.render.suit_renderer import SuitPattern
+from mirrorfit.skeleton.kinematics import end_site_positions, forward_kinematics
+from mirrorfit.skeleton.model import Motion
+from mirrorfit.skeleton.resample import resample
+from mirrorfit.skeleton.roles import find_roles, require_roles
+from mirrorfit.synth.background import (
+    Flicker,
+    MovingObjects,
+    make_flicker,
+    make_objects,
+    plain_image,
+    room_image,
+)
+from mirrorfit.synth.camera_fit import facing_direction, fit_camera
+from mirrorfit.synth.config import SynthConfig, parse_frames
+from mirrorfit.synth.lighting import LightSchedule, make_light
+from mirrorfit.synth.root import remove_horizontal_drift
+from mirrorfit.synth.suit import make_suit_pattern, pattern_summary
+
+META_FORMAT = "mirrorfit.synth"
+META_FORMAT_VERSION = 1
+CHUNK_FRAMES = 32  # poses skinned per batch: memory stays flat whatever the clip length
+MAX_PENDING = 3  # frames queued for ffmpeg / the mask writers before the renderer waits
+
+
+@dataclass
+class SynthResult:
+    out: Path
+    n_frames: int
+    camera: Camera
+    seconds: dict[str, float] = field(default_factory=dict)  # where the time went
+
+
+def select_frames(motion: Motion, frames: str, source: str) -> tuple[Motion, int, int]:
+    """The source frames A:B (B excluded, clipped to the clip's end)."""
+    start, stop = parse_frames(frames)
+    stop = motion.n_frames if stop is None else min(stop, motion.n_frames)
+    if motion.n_frames == 0:
+        raise InputError(source, "the BVH has no frames")
+    if start >= stop:
+        raise ConfigError(
+            f"frames {frames!r} selects nothing: {source} has {motion.n_frames} frames"
+        )
+    return motion.slice(start, stop), start, stop
+
+
+def prepare_motion(motion: Motion, config: SynthConfig, hips: int) -> Motion:
+    """Resampled to the video rate, with the horizontal drift removed for --root center."""
+    motion = resample(motion, config.fps)
+    if config.root == "center":
+        motion = remove_horizontal_drift(motion, hips, config.root_smoothing_s)
+    return motion
+
+
+# Directions whose extremes summarise a frame's surface for the camera fit (a 26-DOP).
+_DOP = np.array(
+    [
+        (x, y, z)
+        for x in (-1, 0, 1)
+        for y in (-1, 0, 1)
+        for z in (-1, 0, 1)
+        if (x, y, z) != (0, 0, 0)
+    ],
+    dtype=np.float64,
+)
+VIEW_VERTICES = 1500  # body vertices skinned per frame to find its extremes
+
+
+def view_points(motion: Motion, body) -> np.ndarray:
+    """(N, 3) points the camera must keep in view: per frame, the skinned body's extremes in 26
+    directions (from a subset of its vertices) plus its joints and end sites."""
+    stride = max(1, len(body.vertices) // VIEW_VERTICES)
+    verts = np.asarray(body.vertices[::stride], dtype=np.float64)
+    joints = body.skin_joints[::stride]
+    weights = np.asarray(body.skin_weights[::stride], dtype=np.float64)
+    chunks = []
+    for start in range(0, motion.n_frames, 64):
+        values = motion.values[start : start + 64]
+        pos, rot = forward_kinematics(motion.skeleton, values)
+        mats = skinning_matrices(body, pos, rot).astype(np.float64)
+        skinned = np.zeros((len(values), len(verts), 3))
+        for k in range(joints.shape[1]):
+            m = mats[:, joints[:, k]]  # (f, n, 4, 4)
+            moved = np.einsum("fnab,nb->fna", m[..., :3, :3], verts) + m[..., :3, 3]
+            skinned += weights[None, :, k, None] * moved
+        extreme = np.argmax(skinned @ _DOP.T, axis=1)  # (f, 26)
+        hull = np.take_along_axis(skinned, extreme[..., None], axis=1)
+        ends = [e[:, None] for e in end_site_positions(motion.skeleton, pos, rot).values()]
+        chunks.append(np.concatenate([hull, pos, *ends], axis=1).reshape(-1, 3))
+    return np.concatenate(chunks)
+
+
+def _versions(ctx_name: str) -> dict:
+    return {
+        "mirrorfit": mirrorfit.__version__,
+        "numpy": np.__version__,
+        "moderngl": moderngl.__version__,
+        "ffmpeg": imageio_ffmpeg.get_ffmpeg_version(),
+        "gl_renderer": ctx_name,
+    }
+
+
+@dataclass
+class Clip:
+    """Everything fixed for one clip before its frames are rendered."""
+
+    motion: Motion  # as rendered: resampled, drift removed for --root center
+    source_fps: float
+    unit_cm: float
+    body: object  # mirrorfit.body.BodyModel
+    camera: Camera
+    pattern: SuitPattern
+    backdrop: np.ndarray
+    light: LightSchedule
+    objects: MovingObjects | None
+    flicker: Flicker
+    noise_seed: int
+
+
+def plan_clip(motion: Motion, config: SynthConfig) -> Clip:
+    """Resample the motion and make every per-clip random choice (seeded by config.seed)."""
+    skeleton = motion.skeleton
+    roles = find_roles(skeleton, config.body.roles)
+    require_roles(roles, ("hips",), "synth")
+    source_fps = motion.fps
+    motion = prepare_motion(motion, config, roles["hips"])
+    unit_cm = guess_unit_cm(skeleton)
+
+    seeds = np.random.SeedSequence(config.seed)
+    rng_suit, rng_camera, rng_light, rng_room, rng_objects, rng_flicker = (
+        np.random.default_rng(s) for s in seeds.spawn(6)
+    )
+    body = build_body(skeleton, config.body, reference_values=motion.values[0], unit_cm=unit_cm)
+    first_pos, _ = forward_kinematics(skeleton, motion.values[:1])
+    forward = facing_direction(first_pos[0], roles)
+    camera = fit_camera(
+        view_points(motion, body), forward, config.camera, config.size, unit_cm, rng_camera
+    )
+    light = make_light(camera.center - first_pos[0, roles["hips"]], config.light, rng_light)
+    pattern = make_suit_pattern(
+        body.corner_uv_cm, body.face_chart, body.n_charts, config.suit, rng_suit
+    )
+    if config.background == "plain":
+        backdrop = plain_image(config.size, config.scene.plain_rgb)
+    else:
+        backdrop = room_image(config.size, rng_room, config.scene.detail)
+    dynamic = config.background == "dynamic"
+    objects = None
+    if dynamic and config.scene.n_objects:
+        objects = make_objects(config.size, config.scene, pattern.palette_rgb, rng_objects)
+    flicker = make_flicker(config.scene.flicker if dynamic else 0.0, rng_flicker)
+    return Clip(
+        motion=motion,
+        source_fps=source_fps,
+        unit_cm=unit_cm,
+        body=body,
+        camera=camera,
+        pattern=pattern,
+        backdrop=backdrop,
+        light=light,
+        objects=objects,
+        flicker=flicker,
+        noise_seed=int(seeds.generate_state(1)[0]),
+    )
+
+
+def frame_look(clip: Clip, config: SynthConfig, index: int) -> FrameLook:
+    time_s = index / config.fps
+    light_dir, intensity, ambient = clip.light.at(time_s)
+    return FrameLook(
+        light_dir=light_dir,
+        light=intensity,
+        ambient=ambient,
+        gain=clip.flicker.gain(index, config.fps),
+        noise=config.noise,
+        frame_index=index,
+        objects=None if clip.objects is None else clip.objects.at(time_s),
+    )
+
+
+def render_frames(
+    clip: Clip, folder: Path, config: SynthConfig, progress: Progress, seconds: dict
+) -> str:
+    """video.mp4 and masks/ into `folder`; returns the GL renderer's name."""
+    motion, body = clip.motion, clip.body
+    per_m = 100.0 / clip.unit_cm
+    masks_dir = folder / "masks"
+    masks_dir.mkdir()
+    renderer = SuitRenderer(
+        body,
+        clip.camera,
+        clip.pattern,
+        clip.backdrop,
+        config.body.skin_rgb,
+        samples=config.samples,
+        seed=clip.noise_seed,
+        near=config.camera.near_m * per_m,
+        far=config.camera.far_m * per_m,
+    )
+    gl_name = renderer_name(renderer.ctx)
+    n_frames = motion.n_frames
+    t_render = 0.0
+    pending: deque[Future] = deque()
+
+    def save_mask(index: int, rgba: np.ndarray) -> None:
+        write_mask(masks_dir, index, renderer.mask_from_coverage(rgba))
+
+    def save_frame(rgba: np.ndarray) -> None:
+        video.write(renderer.rgb_of(rgba))
+
+    video = VideoWriter(folder / "video.mp4", config.fps, config.size, config.crf, config.preset)
+    with (
+        renderer,
+        video,
+        ThreadPoolExecutor(1, thread_name_prefix="video") as video_pool,
+        ThreadPoolExecutor(config.mask_threads, thread_name_prefix="masks") as mask_pool,
+    ):
+        for start in range(0, n_frames, CHUNK_FRAMES):
+            values = motion.values[start : start + CHUNK_FRAMES]
+            world_pos, world_rot = forward_kinematics(motion.skeleton, values)
+            matrices = skinning_matrices(body, world_pos, world_rot)
+            for k in range(len(values)):
+                index = start + k
+                look = frame_look(clip, config, index)
+                t0 = time.perf_counter()
+                rgba = renderer.render_rgba(matrices[k], look)
+                t_render += time.perf_counter() - t0
+                pending.append(video_pool.submit(save_frame, rgba))
+                pending.append(mask_pool.submit(save_mask, index, rgba))
+                while len(pending) > 2 * MAX_PENDING:
+                    pending.popleft().result()  # a writer's error is raised here
+                progress(index + 1, n_frames, "synth")
+        while pending:
+            pending.popleft().result()
+        t_close = time.perf_counter()
+    seconds["render"] = t_render
+    seconds["encode_tail"] = time.perf_counter() - t_close
+    return gl_name
+
+
+def clip_meta(clip: Clip, config: SynthConfig, source: str, source_frames, gl_name: str) -> dict:
+    skeleton = clip.motion.skeleton
+    body = clip.body
+    return {
+        "format": META_FORMAT,
+        "format_version": META_FORMAT_VERSION,
+        "versions": _versions(gl_name),
+        "seed": config.seed,
+        "config": to_dict(config),
+        "source_motion": str(source),
+        "source_frames": list(source_frames) if source_frames else None,
+        "source_fps": clip.source_fps,
+        "fps": config.fps,
+        "n_frames": clip.motion.n_frames,
+        "size": list(config.size),
+        "background": config.background,
+        "root": config.root,
+        "unit_cm": clip.unit_cm,
+        "noise_seed": clip.noise_seed,
+        "light": clip.light.to_dict(),
+        "flicker": clip.flicker.to_dict(),
+        "objects": None if clip.objects is None else clip.objects.to_dict(),
+        "body": {
+            "n_vertices": int(len(body.vertices)),
+            "n_faces": int(len(body.faces)),
+            "n_charts": int(body.n_charts),
+            "roles": {role: skeleton.names[j] for role, j in sorted(body.roles.items())},
+        },
+        "suit": pattern_summary(clip.pattern),
+    }
+
+
+def synthesize(
+    motion: Motion,
+    out: str | Path,
+    config: SynthConfig | None = None,
+    progress: Progress = no_progress,
+    source: str = "<motion>",
+    source_frames: tuple[int, int] | None = None,
+) -> SynthResult:
+    """Render `motion` (already cut to the wanted source frames) into the folder `out`."""
+    config = config or SynthConfig()
+    config.validate()
+    seconds: dict[str, float] = {}
+    t_start = time.perf_counter()
+    with atomic_dir(out) as tmp:  # fails at once on an unwritable output
+        clip = plan_clip(motion, config)
+        seconds["setup"] = time.perf_counter() - t_start
+        gl_name = render_frames(clip, tmp, config, progress, seconds)
+        write_bvh(tmp / "pose.bvh", clip.motion)
+        write_camera(tmp / "camera.json", clip.camera)
+        meta = clip_meta(clip, config, source, source_frames, gl_name)
+        (tmp / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
+    seconds["total"] = time.perf_counter() - t_start
+    return SynthResult(Path(out), clip.motion.n_frames, clip.camera, seconds)
+
+
+def run(
+    motion_path: str | Path,
+    out: str | Path,
+    config: SynthConfig | None = None,
+    progress: Progress = no_progress,
+) -> SynthResult:
+    """Read the BVH, select `config.frames`, and render the clip into the folder `out`."""
+    config = config or SynthConfig()
+    config.validate()
+    motion = read_bvh(motion_path)
+    motion, start, stop = select_frames(motion, config.frames, str(motion_path))
+    return synthesize(motion, out, config, progress, str(motion_path), (start, stop))
