@@ -7,16 +7,20 @@ from mirrorfit.body import (
     PARTS,
     BodyConfig,
     build_body,
+    guess_unit_cm,
     skin_normals,
     skin_vertices,
     skinning_matrices,
 )
-from mirrorfit.body.quality import edges
+from mirrorfit.body.capsules import capsule_distance
+from mirrorfit.body.quality import edges, skinning_quality
 from mirrorfit.config import load_config
 from mirrorfit.errors import ConfigError
 from mirrorfit.io.bvh import read_bvh
 from mirrorfit.skeleton.builtin import builtin_skeleton
 from mirrorfit.skeleton.kinematics import forward_kinematics
+from mirrorfit.skeleton.model import Skeleton
+from mirrorfit.skeleton.procedural import generate
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
@@ -138,3 +142,157 @@ def test_config_file_matches_defaults_and_rejects_bad_fields(tmp_path):
         load_config(BodyConfig, bad)
     with pytest.raises(ConfigError, match="roles"):
         build_body(builtin_skeleton(), BodyConfig(roles={"thigh_l": "NoSuchJoint"}))
+
+
+def test_walk_keeps_elbows_and_knees_and_edges(bandai_body, mocap_dir):
+    walk = read_bvh(mocap_dir / "dataset-1_walk_normal_001.bvh")
+    wp, wr = forward_kinematics(walk.skeleton, walk.values[::2])
+    q = skinning_quality(bandai_body, wp, wr)
+    assert q["finite"]
+    assert q["max_edge_stretch"] < 3.0
+    for role in ("forearm_l", "forearm_r", "shin_l", "shin_r", "hand_l", "hand_r"):
+        assert q[f"section_{role}"] > 0.5, (role, q)
+
+
+@pytest.mark.parametrize("motion", ["kick", "babble"])
+def test_extreme_motion_has_no_explosion_or_extra_collapse(motion, request):
+    if motion == "kick":
+        body = request.getfixturevalue("bandai_body")
+        values = request.getfixturevalue("bandai_motion").values[::2]
+    else:
+        body = request.getfixturevalue("builtin_body")
+        values = generate("babble", 240, seed=1).values[::2]
+    wp, wr = forward_kinematics(body.skeleton, values)
+    q = skinning_quality(body, wp, wr)
+    assert q["finite"]
+    assert q["p999_edge_stretch"] < 3.0 and q["max_edge_stretch"] < 4.5, q
+    # Sections shrink no more than blending two bones must (cos of half the bend, squared
+    # cosine of half the twist): no weight artefacts on top of linear blend skinning.
+    for key, value in q.items():
+        if key.startswith("section_vs_lbs"):
+            assert value > 0.8, (key, q)
+
+
+def _winding(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Generalised winding number of a closed mesh at points (1 inside, 0 outside)."""
+    out = np.zeros(len(points))
+    tri = verts[faces].astype(np.float64)
+    for i in range(0, len(points), 64):
+        p = points[i : i + 64, None, None, :]
+        a, b, c = (tri[None, :, k] - p[:, :, 0] for k in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        det = np.einsum("ntk,ntk->nt", a, np.cross(b, c))
+        den = (
+            la * lb * lc
+            + np.einsum("ntk,ntk->nt", a, b) * lc
+            + np.einsum("ntk,ntk->nt", b, c) * la
+            + np.einsum("ntk,ntk->nt", c, a) * lb
+        )
+        out[i : i + 64] = 2 * np.arctan2(det, den).sum(axis=1) / (4 * np.pi)
+    return out
+
+
+def test_capsules_sit_just_inside_the_skin(builtin_body):
+    body = builtin_body
+    caps = body.capsules
+    wp, wr = forward_kinematics(body.skeleton, body.bind_values[None])
+    a, b = caps.world(wp, wr)
+    assert a.shape == b.shape == (1, len(caps), 3)
+    # Points along every capsule axis are inside the mesh.
+    t = np.array([0.0, 0.5, 1.0])[None, :, None]
+    axis_points = (a[0][:, None] + t * (b[0] - a[0])[:, None]).reshape(-1, 3)
+    assert (_winding(axis_points, body.vertices, body.faces) > 0.5).all()
+    # The limb skin lies within about 2 cm outside the capsules.
+    d = capsule_distance(body.vertices, a[0], b[0], caps.radius_a, caps.radius_b).min(axis=1)
+    limbs = np.isin(body.vertex_part, [i for i, p in enumerate(PARTS) if p[-2:] in ("_l", "_r")])
+    gap_cm = d[limbs] * body.unit_cm
+    assert np.mean(gap_cm > -0.2) > 0.99 and np.mean(gap_cm < 2.0) > 0.95
+    # Capsules ride on their joints: turning the whole body keeps the skin-capsule gaps.
+    values = body.bind_values[None].copy()
+    values[0, 3] += 40.0  # Hips Z rotation
+    wp2, wr2 = forward_kinematics(body.skeleton, values)
+    a2, b2 = caps.world(wp2, wr2)
+    skinned = skin_vertices(body, wp2, wr2)[0]
+    d2 = capsule_distance(skinned, a2[0], b2[0], caps.radius_a, caps.radius_b).min(axis=1)
+    assert np.allclose(d2, d, atol=1e-3)
+
+
+def test_suit_coordinates_are_surface_centimetres(body):
+    chart = body.face_chart
+    assert chart.dtype == np.int32 and body.corner_uv_cm.shape == (len(body.faces), 3, 2)
+    assert set(np.unique(chart)) <= set(range(-1, body.n_charts))
+    skin_faces = body.is_skin[body.faces].all(axis=1)
+    assert (chart[skin_faces] == -1).all() and (
+        chart[~body.is_skin[body.faces].any(axis=1)] >= 0
+    ).all()
+    suit = np.flatnonzero(chart >= 0)
+    faces = np.random.default_rng(0).choice(suit, 3000, replace=False)
+    corners = body.vertices[body.faces[faces]].astype(np.float64) * body.unit_cm
+    uv = body.corner_uv_cm[faces].astype(np.float64)
+    length_3d = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
+    length_uv = np.linalg.norm(uv - np.roll(uv, 1, axis=1), axis=2)
+    error = np.abs(length_uv / length_3d - 1).max(axis=1)
+    assert np.mean(error < 0.15) > 0.85, np.mean(error < 0.15)
+    assert np.median(error) < 0.08
+
+
+def _cmu_skeleton() -> Skeleton:
+    """The built-in skeleton under CMU names, with a LowerBack and a Neck1 joint added."""
+    base = builtin_skeleton()
+    rename = {"Spine": "LowerBack", "Spine1": "Spine", "Chest": "Spine1", "Head": "Head"}
+    rename.update({f"{s}UpLeg": f"{s}UpLeg" for s in ("Left", "Right")})
+    names = [rename.get(n, n) for n in base.names]
+    names, parents = list(names), list(base.parents)
+    offsets, channels = [o.copy() for o in base.offsets], list(base.channels)
+    # Split the neck: Neck -> Neck1 -> Head.
+    neck = names.index("Neck")
+    head = names.index("Head")
+    names.append("Neck1")
+    parents.append(neck)
+    offsets.append(offsets[head] * 0.4)
+    channels.append(base.channels[head])
+    offsets[head] = offsets[head] * 0.6
+    parents[head] = len(names) - 1
+    order = _parents_first(parents)
+    index = {old: new for new, old in enumerate(order)}
+    return Skeleton(
+        [names[i] for i in order],
+        [index[parents[i]] if parents[i] >= 0 else -1 for i in order],
+        np.array([offsets[i] for i in order]),
+        [channels[i] for i in order],
+        {index[j]: site for j, site in base.end_sites.items()},
+    )
+
+
+def _parents_first(parents: list[int]) -> list[int]:
+    order, seen = [], set()
+    while len(order) < len(parents):
+        for i, p in enumerate(parents):
+            if i not in seen and (p < 0 or p in seen):
+                order.append(i)
+                seen.add(i)
+    return order
+
+
+def test_cmu_names_and_metres():
+    sk = _cmu_skeleton()
+    body = build_body(sk, BodyConfig(voxel_cm=1.6))
+    names = {role: sk.names[j] for role, j in body.roles.items()}
+    assert names["thigh_l"] == "LeftUpLeg" and names["upper_arm_r"] == "RightArm"
+    assert names["forearm_l"] == "LeftForeArm" and names["hips"] == "Hips"
+    assert len(body.vertices) >= 5000 and _components(body.faces, len(body.vertices)) == 1
+    top = np.argmax(body.vertices[:, 1])
+    assert PARTS[body.vertex_part[top]] == "head"
+    # The same skeleton in metres gives the same body, a hundred times smaller.
+    metres = Skeleton(
+        sk.names,
+        sk.parents,
+        sk.offsets / 100,
+        sk.channels,
+        {j: s / 100 for j, s in sk.end_sites.items()},
+    )
+    assert guess_unit_cm(metres) == 100.0 and guess_unit_cm(sk) == 1.0
+    small = build_body(metres, BodyConfig(voxel_cm=1.6))
+    assert small.unit_cm == 100.0
+    assert np.allclose(small.vertices * 100, body.vertices, atol=1e-3)
+    assert np.allclose(small.capsules.radius_a * 100, body.capsules.radius_a, atol=1e-4)

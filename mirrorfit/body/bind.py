@@ -187,29 +187,34 @@ def canonical_bind(
     targets = _targets(roles, config)
     up = np.array([0.0, 1.0, 0.0])
 
-    def toward(j: int, k: int) -> np.ndarray:
-        return ref_pos[k] - ref_pos[j]
-
+    # Parents first: each joint starts from its reference rotation relative to its (already
+    # canonical) parent, then swings minimally onto its canonical direction, which keeps the
+    # reference's twist of every bone relative to its parent.
     world = np.empty((n, 3, 3))
     for j in range(n):
         parent = int(skeleton.parents[j])
         keep = world[parent] @ ref_rot[parent].T @ ref_rot[j] if parent >= 0 else ref_rot[j]
+        change = keep @ ref_rot[j].T
+
+        def toward(a: int, b: int, change=change) -> np.ndarray:
+            return change @ (ref_pos[b] - ref_pos[a])
+
         if j in ancestors:
             world[j] = np.eye(3)
         elif j == hips:
             left = toward(roles["thigh_r"], roles["thigh_l"])
-            world[j] = frame_rotation(toward(j, chest), left) @ ref_rot[j]
+            world[j] = frame_rotation(toward(j, chest), left) @ keep
         elif j == chest:
             sl = roles.get("shoulder_l", roles["upper_arm_l"])
             sr = roles.get("shoulder_r", roles["upper_arm_r"])
-            world[j] = frame_rotation(toward(j, neck), toward(sr, sl)) @ ref_rot[j]
+            world[j] = frame_rotation(toward(j, neck), toward(sr, sl)) @ keep
         elif j in spine_path[1:] or j in neck_path[1:]:
             path = spine_path if j in spine_path else neck_path
             if j == head:
-                axis = ref_rot[j] @ leaf_direction(skeleton, j)
+                axis = keep @ leaf_direction(skeleton, j)
             else:
                 axis = toward(j, path[path.index(j) + 1])
-            world[j] = min_rotation(axis, up) @ ref_rot[j]
+            world[j] = min_rotation(axis, up) @ keep
         elif j in targets:
             role, direction = targets[j]
             base, side = role.rsplit("_", 1)
@@ -217,11 +222,11 @@ def canonical_bind(
             if nxt is not None and path_between(skeleton, j, nxt):
                 axis = toward(j, nxt)
             else:
-                axis = ref_rot[j] @ leaf_direction(skeleton, j)
+                axis = keep @ leaf_direction(skeleton, j)
             if np.linalg.norm(axis) < 1e-9:
                 world[j] = keep
             else:
-                world[j] = min_rotation(axis, direction) @ ref_rot[j]
+                world[j] = min_rotation(axis, direction) @ keep
         else:
             world[j] = keep
     local = np.empty_like(world)

@@ -39,37 +39,59 @@ def capsule_distance(points: np.ndarray, a, b, ra, rb) -> np.ndarray:
     return np.linalg.norm(points[:, None, :] - closest, axis=-1) - (ra + (rb - ra) * t)
 
 
+def _ellipsoid_capsule(prim: Ellipsoid, margin: float) -> tuple:
+    """The longest capsule along the ellipsoid's second axis that stays inside it."""
+    radius = min(prim.radii[0], prim.radii[2]) * 0.92 - margin
+    up = prim.axes[1]
+    angles = np.linspace(0, np.pi / 2, 16)
+    lo, hi = 0.0, prim.radii[1]
+    for _ in range(30):
+        half = 0.5 * (lo + hi)
+        # Capsule surface points in the (side, up) plane: cylinder top edge and the cap.
+        side = np.concatenate([[radius], radius * np.cos(angles)])
+        height = np.concatenate([[half], half + (radius + margin) * np.sin(angles)])
+        worst = max(
+            ((side / prim.radii[a]) ** 2 + (height / prim.radii[1]) ** 2).max() for a in (0, 2)
+        )
+        lo, hi = (half, hi) if worst < 1.0 else (lo, half)
+    return (prim.center - up * lo, prim.center + up * lo, radius, radius)
+
+
+def _under(profile: np.ndarray, i: int, j: int, margin: float) -> tuple[float, float]:
+    """End radii of the straight radius line from sample i to j kept `margin` under the profile."""
+    frac = np.linspace(0.0, 1.0, j - i + 1)
+    line = profile[i] + (profile[j] - profile[i]) * frac
+    drop = max(float((line - profile[i : j + 1]).max()), 0.0) + margin
+    return profile[i] - drop, profile[j] - drop
+
+
 def part_capsules(prim: Tube | Ellipsoid, margin: float) -> list[tuple]:
-    """(a, b, ra, rb) per capsule, cm: per segment a centre capsule plus two for wide sections."""
+    """(a, b, ra, rb) per capsule, cm: between key stations a centre capsule plus two for wide
+    sections, each radius line kept under the smooth profile between its stations."""
     if isinstance(prim, Ellipsoid):
-        r = min(prim.radii[0], prim.radii[2]) - margin
-        half = max(prim.radii[1] - r - margin, 0.0)
-        up = prim.axes[1]
-        return [(prim.center - up * half, prim.center + up * half, r, r)]
+        return [_ellipsoid_capsule(prim, margin)]
     out = []
-    pts = prim.points.copy()
-    width, depth = prim.width, prim.depth
-    small = np.minimum(width, depth)
+    pts = prim.points
+    small = np.minimum(prim.width, prim.depth)
+    big = np.maximum(prim.width, prim.depth)
     if prim.clip_y is not None:
-        # A flat sole: keep the capsules above it.
-        small = np.minimum(small, pts[:, 1] - prim.clip_y)
-    for i in range(len(pts) - 1):
-        j = (i, i + 1)
-        out.append((pts[i], pts[i + 1], small[i] - margin, small[i + 1] - margin))
-        big = np.maximum(width[list(j)], depth[list(j)])
-        ratio = small[list(j)] / big
-        if ratio.min() < 0.8:
-            # Circles of the end curvature at each end of the long axis.
-            wide_axis = prim.e_width[i] if width[i] >= depth[i] else prim.e_depth[i]
-            rho = small[list(j)] ** 2 / big
+        small = np.minimum(small, pts[:, 1] - prim.clip_y)  # stay above a flat sole
+    keys = prim.stations if prim.stations is not None else np.arange(len(pts))
+    for i, j in zip(keys[:-1], keys[1:], strict=True):
+        span = np.arange(i, j + 1)
+        ra, rb = _under(small, i, j, margin)
+        out.append((pts[i], pts[j], max(ra, 0.1), max(rb, 0.1)))
+        if (small[span] / big[span]).min() < 0.8:
+            # Circles of the end curvature at both ends of the long axis.
+            k = min(i, len(prim.e_width) - 1)
+            wide = prim.e_width[k] if prim.width[i] >= prim.depth[i] else prim.e_depth[k]
+            rho = small**2 / big
             off = big - rho
+            sa, sb = _under(rho, i, j, margin)
+            if min(sa, sb) < 0.5:
+                continue  # too thin to matter (hand and toe tips)
             for sgn in (1.0, -1.0):
-                out.append(
-                    (
-                        pts[i] + sgn * off[0] * wide_axis,
-                        pts[i + 1] + sgn * off[1] * wide_axis,
-                        max(rho[0] - margin, 0.1),
-                        max(rho[1] - margin, 0.1),
-                    )
-                )
+                a = pts[i] + sgn * off[i] * wide
+                b = pts[j] + sgn * off[j] * wide
+                out.append((a, b, max(sa, 0.1), max(sb, 0.1)))
     return out

@@ -51,20 +51,22 @@ class BodyConfig:
     # Smallest gap kept between the two legs (cm), so they separate cleanly when skinned.
     leg_gap_cm: float = 1.5
     # Taubin smoothing passes over the extracted surface.
-    smooth_iterations: int = 8
+    smooth_iterations: int = 15
     # Bind pose: arms lowered from horizontal, legs spread from vertical, foot pitch (degrees).
     arm_down_deg: float = 35.0
     leg_spread_deg: float = 3.0
     # Joint blend zone half-width as a fraction of the shorter bone at the joint.
     weight_blend: float = 0.3
+    # Surface distance (cm) over which weight seams relax (screened Poisson smoothing).
+    weight_smooth_cm: float = 5.0
     # Trunk: stations are fractions of hips -> neck (negative: below the hips joint);
     # `forward` shifts the section centre ahead of the spine (cm).
     torso: Girth = _g(
-        (-0.2, -0.06, 0.18, 0.4, 0.62, 0.82, 0.93, 1.0),
-        (12.5, 16.5, 15.0, 13.5, 15.0, 15.5, 13.0, 7.0),
-        (8.5, 10.5, 10.0, 9.5, 10.5, 10.0, 8.0, 6.0),
+        (-0.17, -0.04, 0.12, 0.3, 0.5, 0.7, 0.85, 0.94, 1.0),
+        (12.0, 16.5, 15.5, 13.8, 14.5, 15.8, 15.2, 11.0, 6.5),
+        (8.5, 10.5, 10.0, 9.5, 10.0, 11.0, 10.5, 8.0, 6.0),
     )
-    torso_forward: tuple[float, ...] = (0.5, 0.5, 1.5, 2.5, 3.0, 2.0, 1.0, 0.0)
+    torso_forward: tuple[float, ...] = (0.5, -0.5, 0.5, 1.5, 2.0, 2.5, 1.5, 0.5, -0.5)
     neck: Girth = _g((0.0, 1.0), (5.6, 5.0), (5.8, 5.4))
     # Head ellipsoid half-axes (cm): width, height, depth; centre below the top of the head.
     head_size: tuple[float, float, float] = (7.6, 11.5, 9.6)
@@ -75,10 +77,10 @@ class BodyConfig:
     upper_arm: Girth = _g((0.0, 0.45, 1.0), (5.0, 4.5, 3.8), (5.2, 4.7, 4.0))
     forearm: Girth = _g((0.0, 0.3, 1.0), (3.7, 3.9, 2.4), (4.0, 4.3, 3.2))
     # Mitten: width is its thickness, depth the palm width.
-    hand: Girth = _g((0.0, 0.4, 0.8, 1.0), (2.2, 1.7, 1.4, 0.9), (3.1, 4.4, 4.1, 2.6))
+    hand: Girth = _g((0.0, 0.4, 0.8, 1.0), (2.4, 1.9, 1.6, 1.2), (3.2, 4.5, 4.2, 3.0))
     # Hand length when the skeleton has no hand end site (cm).
     hand_length_cm: float = 18.5
-    thigh: Girth = _g((0.0, 0.3, 1.0), (8.0, 7.4, 5.2), (8.0, 7.6, 5.6))
+    thigh: Girth = _g((0.0, 0.3, 1.0), (8.5, 7.6, 5.2), (8.5, 7.8, 5.6))
     shin: Girth = _g((0.0, 0.3, 1.0), (5.2, 5.6, 3.3), (5.4, 6.0, 3.5))
     # Foot sole tube from heel (0) to toe tip (1): width and half-height (depth axis is vertical).
     foot: Girth = _g((0.0, 0.3, 0.72, 1.0), (3.0, 3.7, 4.7, 3.3), (3.3, 3.4, 2.2, 1.3))

@@ -3,6 +3,7 @@
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import PchipInterpolator
 
 from mirrorfit.body.bind import path_between
 from mirrorfit.body.config import BodyConfig, Girth
@@ -91,6 +92,18 @@ class Layout:
         return out
 
 
+def smooth_tube(part, points, width, depth, depth_dir, spacing: float, clip_y=None) -> Tube:
+    """A tube through the stations with a smooth (monotone cubic) profile, sampled finely."""
+    chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    n = max(int(np.ceil(chord[-1] / spacing)), 1) + 1
+    t = np.linspace(0.0, chord[-1], n)
+    t = np.unique(np.concatenate([t, chord]))
+    fit = PchipInterpolator(chord, np.column_stack([points, width, depth]), axis=0)(t)
+    tube = Tube(part, fit[:, :3], fit[:, 3], fit[:, 4], depth_dir, clip_y)
+    tube.stations = np.searchsorted(t, chord)
+    return tube
+
+
 def _stations(girth: Girth, scale: float):
     return np.array(girth.at), np.array(girth.width) * scale, np.array(girth.depth) * scale
 
@@ -117,6 +130,7 @@ def build_layout(
     hips, chest, head = roles["hips"], roles["chest"], roles["head"]
     neck = roles.get("neck")
     prims: dict[str, Tube | Ellipsoid] = {}
+    fine = 2.5 * s  # profile sampling along the tubes (cm)
 
     # Trunk: along hips -> neck (or head), widths following the skeleton's hip and shoulder span.
     top = neck if neck is not None else head
@@ -130,7 +144,7 @@ def build_layout(
     lateral = np.interp(at, [0.2, 0.62], [hip_f, arm_f])
     centres = np.array([_spine_point(spine, spine_len, a) for a in at])
     centres = centres + np.array(cfg.torso_forward)[:, None] * s * FRONT
-    prims["torso"] = Tube("torso", centres, width * lateral, depth, FRONT)
+    prims["torso"] = smooth_tube("torso", centres, width * lateral, depth, FRONT, fine)
 
     # Head: ellipsoid under the head top (the End Site when it is long enough to be one).
     site_cm = _site_cm(skeleton, head, unit_cm)
@@ -143,7 +157,7 @@ def build_layout(
     at, width, depth = _stations(cfg.neck, s)
     base = P[neck] if neck is not None else centres[-1]
     tip = P[head] + UP * 0.3 * hh
-    prims["neck"] = Tube("neck", _along(base, tip, at), width, depth, FRONT)
+    prims["neck"] = smooth_tube("neck", _along(base, tip, at), width, depth, FRONT, fine)
 
     hand_tip, toe_tip, arm_y, hip_x = {}, {}, {}, {}
     for side, sign in (("l", 1.0), ("r", -1.0)):
@@ -152,19 +166,21 @@ def build_layout(
         start = P[clav] if clav is not None else np.array([P[chest, 0], P[arm, 1], P[arm, 2]])
         at, width, depth = _stations(cfg.shoulder, s)
         name = f"shoulder_{side}"
-        prims[name] = Tube(name, _along(start, P[arm], at), width, depth, UP)
+        prims[name] = smooth_tube(name, _along(start, P[arm], at), width, depth, UP, fine)
         arm_y[side] = float(P[arm, 1])
         for part, a, b in (("upper_arm", arm, fore), ("forearm", fore, hand)):
             at, width, depth = _stations(getattr(cfg, part), s)
             name = f"{part}_{side}"
-            prims[name] = Tube(name, _along(P[a], P[b], at), width, depth, FRONT)
+            prims[name] = smooth_tube(name, _along(P[a], P[b], at), width, depth, FRONT, fine)
         direction = _unit(P[hand] - P[fore])
         site_cm = _site_cm(skeleton, hand, unit_cm)
         length = site_cm if site_cm > 5.0 * size else cfg.hand_length_cm * s
         tip = P[hand] + direction * length
         hand_tip[side] = tip
         at, width, depth = _stations(cfg.hand, s)
-        prims[f"hand_{side}"] = Tube(f"hand_{side}", _along(P[hand], tip, at), width, depth, FRONT)
+        prims[f"hand_{side}"] = smooth_tube(
+            f"hand_{side}", _along(P[hand], tip, at), width, depth, FRONT, fine
+        )
 
         thigh, shin, foot = (roles[f"{r}_{side}"] for r in ("thigh", "shin", "foot"))
         hip_x[side] = float(P[thigh, 0])
@@ -173,7 +189,7 @@ def build_layout(
             at, width, depth = _stations(getattr(cfg, part), s)
             pts = _along(P[a], P[b], at)
             width = np.minimum(width, np.maximum(sign * pts[:, 0] - gap, 0.3 * width))
-            prims[f"{part}_{side}"] = Tube(f"{part}_{side}", pts, width, depth, FRONT)
+            prims[f"{part}_{side}"] = smooth_tube(f"{part}_{side}", pts, width, depth, FRONT, fine)
         ankle = P[foot]
         toes = roles.get(f"toes_{side}")
         forward = np.array([0.0, 0.0, 1.0])
@@ -187,7 +203,7 @@ def build_layout(
         at, width, depth = _stations(cfg.foot, s)
         pts = _along(heel, toe, at)
         pts[:, 1] = depth
-        prims[f"foot_{side}"] = Tube(f"foot_{side}", pts, width, depth, UP, clip_y=0.0)
+        prims[f"foot_{side}"] = smooth_tube(f"foot_{side}", pts, width, depth, UP, fine, 0.0)
     return Layout(prims, s, P, arm_y, hip_x, hand_tip, toe_tip, head_top, cfg)
 
 

@@ -9,14 +9,14 @@ from mirrorfit.body.capsules import CapsuleSet, part_capsules
 from mirrorfit.body.charts import SUIT_PARTS, suit_uv
 from mirrorfit.body.config import BodyConfig
 from mirrorfit.body.layout import PARTS, SKIN_PARTS, Layout, build_layout
-from mirrorfit.body.surface import extract, sample_grid, taubin, vertex_normals
+from mirrorfit.body.surface import extract, part_fields, sample_grid, taubin, vertex_normals
 from mirrorfit.body.weights import skin_weights
 from mirrorfit.errors import ConfigError
 from mirrorfit.skeleton.model import Skeleton
 from mirrorfit.skeleton.roles import find_roles
 
 
-@dataclass
+@dataclass(repr=False)
 class BodyModel:
     skeleton: Skeleton
     roles: dict[str, int]
@@ -72,10 +72,12 @@ def build_body(
     verts, faces = extract(field, origin, voxel)
     verts = taubin(verts, faces, config.smooth_iterations)
     normals = vertex_normals(verts, faces)
-    part_fields = {p: prim.evaluate(verts) for p, prim in layout.prims.items()}
-    groups = layout.combine(part_fields, verts[:, 0], verts[:, 1])
-    vertex_part = np.argmin(np.stack([part_fields[p] for p in PARTS], axis=1), axis=1)
-    joints, weights = skin_weights(skeleton, roles, layout, verts, groups)
+    fields = part_fields(layout, verts)
+    groups = layout.combine(fields, verts[:, 0], verts[:, 1])
+    vertex_part = np.argmin(np.stack([fields[p] for p in PARTS], axis=1), axis=1)
+    joints, weights = skin_weights(
+        skeleton, roles, layout, verts, groups, faces, config.weight_smooth_cm
+    )
     face_chart, corner_uv = suit_uv(layout, verts, faces, vertex_part)
     capsules = fit_capsules(layout, roles, bind.world_pos, bind.world_rot, unit_cm)
     return BodyModel(

@@ -68,6 +68,29 @@ def skinning_quality(body: BodyModel, world_pos: np.ndarray, world_rot: np.ndarr
     }
     for role, ring in section_rings(body).items():
         bind_area = _section_area(body.vertices[None, ring].astype(np.float64))[0]
-        areas = _section_area(skinned[:, ring].astype(np.float64))
-        out[f"section_{role}"] = float(areas.min() / bind_area)
+        ratio = _section_area(skinned[:, ring].astype(np.float64)) / bind_area
+        out[f"section_{role}"] = float(ratio.min())
+        # Blending two bones caps what a section can keep: cos(s / 2) for a swing (bend) s and
+        # cos(t / 2)^2 for a twist t; this is how close the weights come to that bound.
+        base, side = role[:-2], role[-2:]
+        parent = body.roles[_PARENT[base] + side]
+        swing, twist = swing_twist(body, world_rot, parent, body.roles[role])
+        bound = np.cos(0.5 * swing) * np.cos(0.5 * twist) ** 2
+        out[f"section_vs_lbs_{role}"] = float((ratio / np.maximum(bound, 0.05)).min())
     return out
+
+
+def swing_twist(body: BodyModel, world_rot: np.ndarray, parent: int, child: int):
+    """(F,) swing and twist angles (radians) of the child relative to its parent since the bind
+    pose; the twist is about the parent bone, along which the child lies in the bind pose."""
+    from scipy.spatial.transform import Rotation
+
+    bind = body.bind_world_rot[parent].T @ body.bind_world_rot[child]
+    now = np.einsum("fba,fbc->fac", world_rot[:, parent], world_rot[:, child])
+    quat = Rotation.from_matrix(now @ bind.T).as_quat()  # x, y, z, w
+    bone = body.bind_world_pos[child] - body.bind_world_pos[parent]
+    axis = body.bind_world_rot[parent].T @ (bone / np.linalg.norm(bone))
+    along = quat[:, :3] @ axis
+    half_swing = np.sqrt(np.clip(quat[:, 3] ** 2 + along**2, 0.0, 1.0))
+    cos_half_twist = np.abs(quat[:, 3]) / np.maximum(half_swing, 1e-12)
+    return 2 * np.arccos(half_swing), 2 * np.arccos(np.clip(cos_half_twist, 0.0, 1.0))

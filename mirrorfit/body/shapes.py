@@ -39,6 +39,7 @@ class Tube:
     depth: np.ndarray  # (n,)
     depth_dir: np.ndarray  # (3,)
     clip_y: float | None = None
+    stations: np.ndarray | None = None  # indices of the profile's key stations (capsule ends)
 
     def __post_init__(self) -> None:
         self.points = np.asarray(self.points, dtype=np.float64)
@@ -59,13 +60,23 @@ class Tube:
         return self.points.min(axis=0) - r, self.points.max(axis=0) + r
 
     def locate(self, p: np.ndarray):
-        """Per point: nearest segment, its clamped parameter and the offset from the axis point."""
-        rel = p[:, None, :] - self.points[None, :-1, :]  # (N, S, 3)
-        t = np.clip(np.einsum("nsk,sk->ns", rel, self.dirs) / self.lengths, 0.0, 1.0)
-        off = rel - (t * self.lengths)[..., None] * self.dirs
-        seg = np.argmin(np.einsum("nsk,nsk->ns", off, off), axis=1)
+        """Per point: nearest segment, its clamped parameter and the offset from the axis point.
+
+        The tubes run roughly straight, so only the segment found along the end-to-end axis
+        and its two neighbours are candidates.
+        """
+        main = self.points[-1] - self.points[0]
+        main = main / max(np.linalg.norm(main), 1e-12)
+        along = (self.points - self.points[0]) @ main
+        guess = np.searchsorted(along, (p - self.points[0]) @ main) - 1
+        n_seg = len(self.lengths)
+        cand = np.clip(guess[:, None] + np.arange(-1, 2)[None, :], 0, n_seg - 1)  # (N, 3)
+        rel = p[:, None, :] - self.points[cand]
+        t = np.clip(np.einsum("nck,nck->nc", rel, self.dirs[cand]) / self.lengths[cand], 0.0, 1.0)
+        off = rel - (t * self.lengths[cand])[..., None] * self.dirs[cand]
+        best = np.argmin(np.einsum("nck,nck->nc", off, off), axis=1)
         rows = np.arange(len(p))
-        return seg, t[rows, seg], off[rows, seg]
+        return cand[rows, best], t[rows, best], off[rows, best]
 
     def evaluate(self, p: np.ndarray) -> np.ndarray:
         seg, t, q = self.locate(p)

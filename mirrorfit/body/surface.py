@@ -2,6 +2,7 @@
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.ndimage import binary_dilation
 from scipy.sparse.csgraph import connected_components
 from skimage.measure import marching_cubes
 
@@ -9,40 +10,61 @@ from mirrorfit.body.layout import Layout
 from mirrorfit.body.shapes import BIG
 
 
-def sample_grid(layout: Layout, voxel: float) -> tuple[np.ndarray, np.ndarray]:
-    """The whole-body field on a grid (nx, ny, nz) and its origin; each part only near itself."""
+def part_fields(layout: Layout, points: np.ndarray) -> dict[str, np.ndarray]:
+    """Each part's field at points (N, 3); BIG away from the part's bounding box."""
     margin = (
-        3 * voxel
-        + 2
+        2.0
         * max(
             layout.config.blend_neck_cm, layout.config.blend_shoulder_cm, layout.config.blend_hip_cm
         )
         * layout.scale
     )
-    bounds = [p.bounds() for p in layout.prims.values()]
-    lo = np.min([b[0] for b in bounds], axis=0) - margin
-    hi = np.max([b[1] for b in bounds], axis=0) + margin
-    shape = np.ceil((hi - lo) / voxel).astype(int) + 1
-    axes = [lo[i] + voxel * np.arange(shape[i]) for i in range(3)]
-    fields = {}
+    out = {}
     for part, prim in layout.prims.items():
-        plo, phi = prim.bounds()
-        i0 = np.clip(np.floor((plo - margin - lo) / voxel).astype(int), 0, shape - 1)
-        i1 = np.clip(np.ceil((phi + margin - lo) / voxel).astype(int) + 1, 1, shape)
-        sub = np.meshgrid(*(axes[i][i0[i] : i1[i]] for i in range(3)), indexing="ij")
-        pts = np.stack([c.ravel() for c in sub], axis=1)
-        full = np.full(shape, BIG, dtype=np.float32)
-        full[i0[0] : i1[0], i0[1] : i1[1], i0[2] : i1[2]] = prim.evaluate(pts).reshape(sub[0].shape)
-        fields[part] = full
-    x = axes[0][:, None, None]
-    y = axes[1][None, :, None]
-    total = layout.combine(fields, x, y)["total"].astype(np.float32)
+        lo, hi = prim.bounds()
+        near = np.flatnonzero(np.all((points > lo - margin) & (points < hi + margin), axis=1))
+        field = np.full(len(points), BIG)
+        field[near] = prim.evaluate(points[near])
+        out[part] = field
+    return out
+
+
+def body_field(layout: Layout, points: np.ndarray) -> np.ndarray:
+    return layout.combine(part_fields(layout, points), points[:, 0], points[:, 1])["total"]
+
+
+def sample_grid(layout: Layout, voxel: float, coarse: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """The body field on a grid (nx, ny, nz) and its origin.
+
+    A grid `coarse` times coarser finds the band around the surface; only the band is sampled
+    finely, the rest keeps the coarse sign.
+    """
+    bounds = [p.bounds() for p in layout.prims.values()]
+    lo = np.min([b[0] for b in bounds], axis=0) - 3 * voxel
+    hi = np.max([b[1] for b in bounds], axis=0) + 3 * voxel
+    shape = np.ceil((hi - lo) / voxel).astype(int) + 1
+    shape = (np.ceil((shape - 1) / coarse) * coarse + 1).astype(int)
+    c_shape = (shape - 1) // coarse + 1
+    c_idx = np.stack(np.meshgrid(*(np.arange(n) for n in c_shape), indexing="ij"), -1)
+    c_field = body_field(layout, lo + voxel * coarse * c_idx.reshape(-1, 3)).reshape(c_shape)
+    step = voxel * coarse
+    c_band = binary_dilation(np.abs(c_field) < 1.5 * step, iterations=1)
+    # Fine voxels whose nearest coarse node is in the band.
+    near = [
+        np.minimum(np.round(np.arange(n) / coarse).astype(int), m - 1)
+        for n, m in zip(shape, c_shape, strict=True)
+    ]
+    band = c_band[np.ix_(*near)]
+    sign = np.where(c_field[np.ix_(*near)] < 0, -step, step).astype(np.float32)
+    idx = np.argwhere(band)
+    sign[band] = body_field(layout, lo + voxel * idx).astype(np.float32)
+    field = sign
     # Keep the outer shell closed and avoid exact zeros (degenerate triangles).
-    total[[0, -1], :, :] = BIG
-    total[:, [0, -1], :] = BIG
-    total[:, :, [0, -1]] = BIG
-    total[total == 0] = 1e-6
-    return total, lo
+    field[[0, -1], :, :] = np.abs(field[[0, -1], :, :]) + voxel
+    field[:, [0, -1], :] = np.abs(field[:, [0, -1], :]) + voxel
+    field[:, :, [0, -1]] = np.abs(field[:, :, [0, -1]]) + voxel
+    field[field == 0] = 1e-6
+    return field, lo
 
 
 def extract(field: np.ndarray, origin: np.ndarray, voxel: float):

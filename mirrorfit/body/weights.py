@@ -66,6 +66,8 @@ def skin_weights(
     layout: Layout,
     points: np.ndarray,
     groups: dict[str, np.ndarray],
+    faces: np.ndarray | None = None,
+    smooth_cm: float = 3.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(V, 4) joint indices and weights (rows sum to 1) for bind-pose points (cm)."""
     n_joints = skeleton.n_joints
@@ -73,21 +75,74 @@ def skin_weights(
     full = np.zeros((len(points), n_joints))
     chain_map = chains(skeleton, roles, layout)
     trunk_idx, trunk_w = chain_weights(*chain_map["trunk"], layout.joints_cm, points, blend)
-    # Limbs never blend with each other: each point belongs to its nearest limb, which shares
-    # it with the trunk across the fillet between them.
+    # Limbs hardly blend with each other: a point goes to its nearest limb (a soft minimum over
+    # ~1.5 cm, so the neck and shoulders meet smoothly), which shares it with the trunk across
+    # the fillet between them.
     names = list(LIMBS)
-    nearest = np.argmin(np.stack([groups[limb] for limb in names], axis=1), axis=1)
+    dist = np.stack([groups[limb] for limb in names], axis=1)
+    near = np.exp(-(dist - dist.min(axis=1, keepdims=True)) / (1.5 * layout.scale))
+    near /= near.sum(axis=1, keepdims=True)
     trunk_share = np.ones(len(points))
     for i, limb in enumerate(names):
         k = layout.limb_blend(limb, points[:, 0], points[:, 1])
         reach = np.maximum(k, 1.0 * layout.scale)
-        share = smoothstep(groups["trunk"] - groups[limb], -0.25 * reach, reach) * (nearest == i)
+        share = smoothstep(groups["trunk"] - groups[limb], -0.25 * reach, reach) * near[:, i]
         idx, w = chain_weights(*chain_map[limb], layout.joints_cm, points, blend)
         full[:, idx] += w * share[:, None]
         trunk_share -= share
     full[:, trunk_idx] += trunk_w * trunk_share[:, None]
+    if faces is not None:
+        full = diffuse_weights(points, faces, full, smooth_cm * layout.scale)
     top = np.argsort(-full, axis=1)[:, :MAX_INFLUENCES]
     weights = np.take_along_axis(full, top, axis=1)
     weights[weights < 1e-3] = 0.0
     weights /= weights.sum(axis=1, keepdims=True)
     return top.astype(np.int32), weights.astype(np.float32)
+
+
+def cotangent_system(verts: np.ndarray, faces: np.ndarray):
+    """Stiffness (V, V) of the cotangent Laplacian and lumped vertex areas (V,)."""
+    import scipy.sparse as sp
+
+    n = len(verts)
+    rows, cols, vals = [], [], []
+    a = verts[faces]  # (T, 3, 3)
+    area = 0.5 * np.linalg.norm(np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]), axis=1)
+    for k in range(3):
+        i, j, o = faces[:, (k + 1) % 3], faces[:, (k + 2) % 3], faces[:, k]
+        u, v = verts[i] - verts[o], verts[j] - verts[o]
+        cot = np.einsum("ij,ij->i", u, v) / np.maximum(
+            np.linalg.norm(np.cross(u, v), axis=1), 1e-12
+        )
+        # Clamp: obtuse angles give negative weights that make the solve overshoot.
+        w = 0.5 * np.clip(cot, 0.0, 10.0)
+        rows += [i, j]
+        cols += [j, i]
+        vals += [w, w]
+    off = sp.coo_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    ).tocsr()
+    stiff = sp.diags(np.asarray(off.sum(axis=1)).ravel()) - off
+    mass = np.zeros(n)
+    np.add.at(mass, faces.ravel(), np.repeat(area / 3.0, 3))
+    return stiff.tocsc(), mass
+
+
+def diffuse_weights(
+    verts: np.ndarray, faces: np.ndarray, weights: np.ndarray, reach: np.ndarray
+) -> np.ndarray:
+    """Screened Poisson smoothing of per-joint weights over the surface (as in bone heat).
+
+    Solves (K + M H) w = M H w0 with H = 1 / reach^2, so sharp seams (armpit, crotch) relax
+    over a surface distance about `reach` (cm) while smooth weights stay as they are.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    stiff, mass = cotangent_system(verts, faces)
+    screen = mass / np.maximum(reach, 1e-3) ** 2
+    solver = splu((stiff + sp.diags(screen)).tocsc())
+    used = np.flatnonzero(weights.max(axis=0) > 0)
+    out = np.zeros_like(weights)
+    out[:, used] = solver.solve(screen[:, None] * weights[:, used])
+    return np.clip(out, 0.0, None)
