@@ -232,8 +232,15 @@ def test_suit_coordinates_are_surface_centimetres(body):
     length_3d = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
     length_uv = np.linalg.norm(uv - np.roll(uv, 1, axis=1), axis=2)
     error = np.abs(length_uv / length_3d - 1).max(axis=1)
-    assert np.mean(error < 0.15) > 0.85, np.mean(error < 0.15)
-    assert np.median(error) < 0.08
+    assert np.mean(error < 0.15) > 0.97, np.mean(error < 0.15)
+    assert np.median(error) < 0.05
+    # No folds: every chart keeps one orientation.
+    uv = body.corner_uv_cm.astype(np.float64)
+    d1, d2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+    signed = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    for c in range(body.n_charts):
+        in_chart = signed[chart == c]
+        assert len(in_chart) > 100 and max(np.mean(in_chart > 0), np.mean(in_chart < 0)) > 0.995
 
 
 def _cmu_skeleton() -> Skeleton:

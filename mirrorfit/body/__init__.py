@@ -2,7 +2,7 @@
 
 from mirrorfit.body.bind import guess_unit_cm
 from mirrorfit.body.capsules import CapsuleSet
-from mirrorfit.body.charts import SUIT_PARTS
+from mirrorfit.body.charts import SUIT_CHARTS, SUIT_PARTS
 from mirrorfit.body.config import BodyConfig, Girth
 from mirrorfit.body.layout import PARTS, SKIN_PARTS
 from mirrorfit.body.model import (
@@ -16,6 +16,7 @@ from mirrorfit.body.model import (
 __all__ = [
     "PARTS",
     "SKIN_PARTS",
+    "SUIT_CHARTS",
     "SUIT_PARTS",
     "BodyConfig",
     "BodyModel",

@@ -13,6 +13,9 @@ from scipy.ndimage import gaussian_filter1d
 from mirrorfit.body.layout import PARTS, SKIN_PARTS, UP, Layout, _unit
 
 SUIT_PARTS = tuple(p for p in PARTS if p not in SKIN_PARTS)
+# Suit charts: one per suited part, the trunk in two.
+SUIT_CHARTS = ("torso_front", "torso_back") + SUIT_PARTS[1:]
+CHART_PART = {c: ("torso" if c.startswith("torso") else c) for c in SUIT_CHARTS}
 N_ANGLES = 72
 
 
@@ -111,50 +114,150 @@ def fit_chart(origin, axis, front, points: np.ndarray, step: float) -> Chart:
 
 
 def chart_frames(layout: Layout) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """(origin, axis, front) per suited part; the seam runs along the back / inner side."""
+    """(origin, axis, front) per chart; the cylinder map's seam is opposite `front`."""
     frames = {}
-    for part in SUIT_PARTS:
+    for chart in SUIT_CHARTS:
+        part = CHART_PART[chart]
         prim = layout.prims[part]
         a, b = prim.points[0], prim.points[-1]
         axis = _unit(b - a)
-        if part == "torso":
+        if chart == "torso_back":
+            front = np.array([0.0, 0.0, -1.0])
+        elif part in ("torso", "neck"):
             front = np.array([0.0, 0.0, 1.0])
-        elif part == "neck":
-            front = np.array([0.0, 0.0, 1.0])
-        elif part.startswith("shoulder"):
-            front = UP
-        elif part.startswith(("upper_arm", "forearm")):
+        elif part.startswith(("shoulder", "upper_arm", "forearm")):
             front = UP  # seam underneath
         else:
             sign = 1.0 if part.endswith("_l") else -1.0
             front = np.array([sign, 0.0, 0.0])  # seam on the inner side
-        frames[part] = (a, axis, front)
+        frames[chart] = (a, axis, front)
     return frames
 
 
 def suit_uv(
     layout: Layout, verts: np.ndarray, faces: np.ndarray, vertex_part: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per face: chart index (-1 = skin) and (T, 3, 2) corner coordinates in cm."""
+    """Per face: chart index (-1 = skin) and (T, 3, 2) corner coordinates in cm.
+
+    Each chart starts from a cylinder map around its part's axis (arc lengths around and
+    along, from a table of mean radii) and is then relaxed as rigidly as possible, so corner
+    distances are true surface centimetres. The trunk is cut into front and back at the sides.
+    """
     part_of_face = _majority(vertex_part[faces])
-    chart_of_part = np.array([SUIT_PARTS.index(p) if p in SUIT_PARTS else -1 for p in PARTS])
+    chart_of_part = np.array([SUIT_CHARTS.index(p) if p in SUIT_CHARTS else -1 for p in PARTS])
     face_chart = chart_of_part[part_of_face].astype(np.int32)
+    frames = chart_frames(layout)
+    torso = part_of_face == PARTS.index("torso")
+    origin, axis, front = frames["torso_front"]
+    rel = verts[faces[torso]].mean(axis=1) - origin
+    face_chart[torso] = np.where(
+        rel @ front >= 0, SUIT_CHARTS.index("torso_front"), SUIT_CHARTS.index("torso_back")
+    )
     corner_uv = np.zeros((len(faces), 3, 2), dtype=np.float32)
     step = layout.config.voxel_cm * layout.scale
-    for c, part in enumerate(SUIT_PARTS):
+    for c, name in enumerate(SUIT_CHARTS):
         in_chart = np.flatnonzero(face_chart == c)
-        if len(in_chart) == 0:
+        if len(in_chart) < 2:
             continue
-        own = verts[vertex_part == PARTS.index(part)]
-        chart = fit_chart(*chart_frames(layout)[part], own if len(own) > 10 else verts, step)
-        h, angle, _ = chart.cylindrical(verts[faces[in_chart]])  # (n, 3)
-        angle = angle - 2 * np.pi * np.round((angle - angle[:, :1]) / (2 * np.pi))
+        own = verts[np.unique(faces[in_chart])]
+        chart = fit_chart(*frames[name], own, step)
+        h, raw, _ = chart.cylindrical(verts[faces[in_chart]])  # (n, 3)
+        # Unwrap each face around its first corner, then bring its centre into (-pi, pi].
+        angle = raw - 2 * np.pi * np.round((raw - raw[:, :1]) / (2 * np.pi))
+        angle -= 2 * np.pi * np.round(angle.mean(axis=1, keepdims=True) / (2 * np.pi))
+        turns = np.round((angle - raw) / (2 * np.pi)).astype(np.int64)
         u, v = chart.lookup(h, angle)
-        corner_uv[in_chart, :, 0] = u
-        corner_uv[in_chart, :, 1] = v
+        uv = np.stack([u, v], axis=-1)
+        source, chart_faces = _cut_mesh(faces[in_chart], turns)
+        start = np.zeros((len(source), 2))
+        start[chart_faces.ravel()] = uv.reshape(-1, 2)
+        flat = arap_flatten(verts[source], chart_faces, start, layout.config.uv_iterations)
+        # Keep the flattened chart where the cylinder map put it (same centre and heading).
+        flat = _align(flat, start)
+        corner_uv[in_chart] = flat[chart_faces]
     return face_chart, corner_uv
+
+
+def _align(moved: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """`moved` rotated and shifted (no scaling) onto `reference` in the least-squares sense."""
+    mc, rc = moved.mean(axis=0), reference.mean(axis=0)
+    u, _, vt = np.linalg.svd((reference - rc).T @ (moved - mc))
+    rot = u @ vt
+    if np.linalg.det(rot) < 0:
+        u[:, -1] *= -1
+        rot = u @ vt
+    return (moved - mc) @ rot.T + rc
 
 
 def _majority(labels: np.ndarray) -> np.ndarray:
     a, b, c = labels[:, 0], labels[:, 1], labels[:, 2]
     return np.where((a == b) | (a == c), a, np.where(b == c, b, a))
+
+
+def _cut_mesh(faces: np.ndarray, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Chart vertices (index of the body vertex each copies) and chart faces: a vertex on the
+    seam appears once per side."""
+    keys = faces.astype(np.int64) * 8 + (turns.astype(np.int64) + 4)
+    unique, inverse = np.unique(keys.ravel(), return_inverse=True)
+    return unique // 8, inverse.reshape(faces.shape)
+
+
+def arap_flatten(
+    points: np.ndarray, faces: np.ndarray, uv: np.ndarray, iterations: int = 8
+) -> np.ndarray:
+    """As-rigid-as-possible flattening (Liu et al. 2008) starting from `uv` (V, 2).
+
+    Each pass fits a rotation per triangle to its current map (local step) and solves one
+    cotangent Laplace system for the coordinates (global step), so every triangle ends up
+    close to its true shape and size in the plane.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    n = len(points)
+    p = points[faces]  # (T, 3, 3)
+    e01, e02 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    l01 = np.maximum(np.linalg.norm(e01, axis=1), 1e-12)
+    x_axis = e01 / l01[:, None]
+    normal = np.cross(e01, e02)
+    y_axis = np.cross(normal, x_axis)
+    y_axis /= np.maximum(np.linalg.norm(y_axis, axis=1, keepdims=True), 1e-12)
+    local = np.zeros((len(faces), 3, 2))
+    local[:, 1, 0] = l01
+    local[:, 2, 0] = np.einsum("ij,ij->i", e02, x_axis)
+    local[:, 2, 1] = np.einsum("ij,ij->i", e02, y_axis)
+    # Cotangent of the angle opposite each edge (k -> k+1), from the flat triangles.
+    cot = np.empty((len(faces), 3))
+    for k in range(3):
+        a, b, o = local[:, k], local[:, (k + 1) % 3], local[:, (k + 2) % 3]
+        u, v = a - o, b - o
+        cross = np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+        cot[:, k] = np.clip(np.einsum("ij,ij->i", u, v) / np.maximum(cross, 1e-12), 1e-3, 1e3)
+    rows = np.concatenate(
+        [faces[:, k] for k in range(3)] + [faces[:, (k + 1) % 3] for k in range(3)]
+    )
+    cols = np.concatenate(
+        [faces[:, (k + 1) % 3] for k in range(3)] + [faces[:, k] for k in range(3)]
+    )
+    w = np.concatenate([cot[:, k] for k in range(3)] * 2)
+    off = sp.coo_matrix((w, (rows, cols)), shape=(n, n)).tocsr()
+    lap = sp.diags(np.asarray(off.sum(axis=1)).ravel()) - off
+    reg = 1e-6 * float(np.mean(w))
+    solver = splu((lap + reg * sp.eye(n)).tocsc())
+    edge_local = np.stack([local[:, (k + 1) % 3] - local[:, k] for k in range(3)], axis=1)
+    out = uv.astype(np.float64).copy()
+    for _ in range(iterations):
+        q = out[faces]
+        edge_uv = np.stack([q[:, (k + 1) % 3] - q[:, k] for k in range(3)], axis=1)  # (T, 3, 2)
+        cov = np.einsum("tk,tki,tkj->tij", cot, edge_uv, edge_local)
+        u_, _, vt = np.linalg.svd(cov)
+        flip = np.linalg.det(u_ @ vt) < 0
+        u_[flip, :, 1] *= -1
+        rot = u_ @ vt  # (T, 2, 2)
+        rhs = np.zeros((n, 2))
+        target = np.einsum("tij,tkj->tki", rot, edge_local) * cot[..., None]  # (T, 3, 2)
+        for k in range(3):
+            np.add.at(rhs, faces[:, (k + 1) % 3], target[:, k])
+            np.add.at(rhs, faces[:, k], -target[:, k])
+        out = solver.solve(rhs + reg * out)
+    return out

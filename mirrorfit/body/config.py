@@ -55,6 +55,8 @@ class BodyConfig:
     # Bind pose: arms lowered from horizontal, legs spread from vertical, foot pitch (degrees).
     arm_down_deg: float = 35.0
     leg_spread_deg: float = 3.0
+    # As-rigid-as-possible passes that relax each suit chart to true surface lengths.
+    uv_iterations: int = 8
     # Joint blend zone half-width as a fraction of the shorter bone at the joint.
     weight_blend: float = 0.3
     # Surface distance (cm) over which weight seams relax (screened Poisson smoothing).

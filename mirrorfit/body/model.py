@@ -6,7 +6,7 @@ import numpy as np
 
 from mirrorfit.body.bind import body_scale, canonical_bind, default_reference, guess_unit_cm
 from mirrorfit.body.capsules import CapsuleSet, part_capsules
-from mirrorfit.body.charts import SUIT_PARTS, suit_uv
+from mirrorfit.body.charts import SUIT_CHARTS, suit_uv
 from mirrorfit.body.config import BodyConfig
 from mirrorfit.body.layout import PARTS, SKIN_PARTS, Layout, build_layout
 from mirrorfit.body.surface import extract, part_fields, sample_grid, taubin, vertex_normals
@@ -36,7 +36,7 @@ class BodyModel:
     n_charts: int
     capsules: CapsuleSet
     config: BodyConfig
-    chart_parts: tuple[str, ...] = SUIT_PARTS  # part name of each chart index
+    chart_names: tuple[str, ...] = SUIT_CHARTS  # name of each chart index
 
 
 def build_body(
@@ -96,7 +96,7 @@ def build_body(
         is_skin=np.isin(vertex_part, [PARTS.index(p) for p in SKIN_PARTS]),
         face_chart=face_chart,
         corner_uv_cm=corner_uv,
-        n_charts=len(SUIT_PARTS),
+        n_charts=len(SUIT_CHARTS),
         capsules=capsules,
         config=config,
     )
