@@ -89,7 +89,8 @@ class VideoWriter:
         try:
             self._gen.send(np.ascontiguousarray(frame))
         except OSError as exc:
-            raise OutputError(f"ffmpeg stopped while writing {self.path}: {exc}") from exc
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise OutputError(f"ffmpeg stopped while writing {self.path}: {reason}") from exc
         self.frames_written += 1
 
     def __exit__(self, exc_type, exc, tb) -> None:
