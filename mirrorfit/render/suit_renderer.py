@@ -104,13 +104,14 @@ class SuitRenderer:
         pattern: SuitPattern,
         backdrop: np.ndarray,
         skin_rgb: tuple[float, float, float],
-        samples: int = 4,
+        samples: int = 1,
         seed: int = 0,
         near: float = 10.0,
         far: float = 1e5,
         cull_back_faces: bool = True,
         ctx: moderngl.Context | None = None,
     ):
+        self._owns_ctx = ctx is None
         self.ctx = ctx if ctx is not None else create_context()
         ctx = self.ctx
         self.size = camera.image_size
@@ -309,7 +310,17 @@ class SuitRenderer:
         return self.rgb_of(rgba), self.mask_from_coverage(rgba)
 
     def release(self) -> None:
-        self.ctx.release()
+        """Free the GL resources (and the context, when the renderer made it)."""
+        if self._owns_ctx:
+            self.ctx.release()
+            return
+        fbos = [self.fbo] + ([self.msaa_fbo] if self.msaa_fbo is not None else [])
+        attachments = [a for f in fbos for a in (*f.color_attachments, f.depth_attachment)]
+        vaos = (self.body_vao, self.scene_vao, self.object_vao)
+        buffers = (self.body_vbo, self.object_vbo)
+        textures = (self.skin_tex, self.layout_tex, self.scene_tex)
+        for obj in (*fbos, *attachments, *vaos, *buffers, *textures, *self.programs):
+            obj.release()
 
     def __enter__(self) -> "SuitRenderer":
         return self
