@@ -12,6 +12,11 @@ from mirrorfit.errors import OutputError
 
 def _prepare_parent(target: Path) -> Path:
     parent = target.parent
+    for ancestor in (parent, *parent.parents):
+        if ancestor.exists():
+            if not ancestor.is_dir():
+                raise OutputError(f"cannot write {target}: {ancestor} is a file, not a folder")
+            break
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -32,6 +37,10 @@ def atomic_file(target: str | os.PathLike) -> Iterator[Path]:
         raise OutputError(f"cannot write in {parent}: {exc.strerror or exc}") from exc
     os.close(fd)
     tmp_path = Path(tmp)
+    # mkstemp makes the file private; give it the permissions a plain open() would.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp_path, 0o666 & ~umask)
     try:
         yield tmp_path
         os.replace(tmp_path, target)
