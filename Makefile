@@ -21,8 +21,8 @@ sysdeps:
 	fi
 
 demo: $(STAMP)
-	$(BIN)/mirrorfit motion walk --frames 50 --out out/demo/walk.bvh
-	$(BIN)/mirrorfit synth --motion out/demo/walk.bvh --size 720x540 --out out/demo/clip
+	$(BIN)/mirrorfit motion walk --frames 90 --out out/demo/walk.bvh
+	$(BIN)/mirrorfit synth --motion out/demo/walk.bvh --out out/demo/clip
 	$(BIN)/python benchmarks/contact_sheet.py out/demo/clip --out out/demo/contact_sheet.png
 	@echo "demo clip: out/demo/clip/video.mp4"
 
