@@ -45,6 +45,9 @@ class GarmentMesh:
     bend: np.ndarray  # (B, 2) int32 vertices opposite each interior edge, sorted by colour
     bend_rest: np.ndarray  # (B,)
     bend_colours: np.ndarray  # (D + 1,)
+    limit: np.ndarray  # (L, 2) int32 vertex pairs a few edges apart, sorted by colour
+    limit_length: np.ndarray  # (L,) their rest distance along the surface: they may not exceed it
+    limit_colours: np.ndarray  # (L + 1,)
     attach_vertex: np.ndarray  # (A,) int32, each vertex at most once
     attach_joint: np.ndarray  # (A,) int32 skeleton joint carrying it
     attach_offset: np.ndarray  # (A, 3) rest position in that joint's frame (metres)
@@ -111,8 +114,9 @@ def geodesic_tethers(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Long-range attachments: each vertex reachable from an anchor, tied to its nearest one.
 
-    Distances run along mesh edges (an upper bound of the surface geodesic), so a garment at
-    rest never violates them. Returns (vertex, anchor, max length).
+    Distances run along the given pairs (edges, plus bending pairs for shortcuts across
+    quads): an upper bound of the surface geodesic a little above it, so a garment at rest
+    never violates them. Returns (vertex, anchor, max length).
     """
     n = len(rest)
     if len(anchors) == 0:
@@ -135,6 +139,25 @@ def geodesic_tethers(
         source[vertex].astype(np.int32),
         dist[vertex] * (1.0 + slack),
     )
+
+
+def long_range_limits(rest: np.ndarray, paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(pairs, max lengths) from vertex paths: the ends and the summed rest length between."""
+    pairs, lengths = [np.zeros((0, 2), np.int32)], [np.zeros(0)]
+    for path in paths:
+        path = np.asarray(path, np.int64)
+        if path.size == 0:
+            continue
+        seg = np.linalg.norm(rest[path[:, 1:]] - rest[path[:, :-1]], axis=-1).sum(axis=1)
+        pairs.append(np.sort(path[:, [0, -1]], axis=1).astype(np.int32))
+        lengths.append(seg)
+    pairs, lengths = np.concatenate(pairs), np.concatenate(lengths)
+    # The same ends reached along two paths: the shorter path binds.
+    order = np.lexsort((lengths, pairs[:, 1], pairs[:, 0]))
+    pairs, lengths = pairs[order], lengths[order]
+    first = np.ones(len(pairs), bool)
+    first[1:] = np.any(pairs[1:] != pairs[:-1], axis=1)
+    return pairs[first], lengths[first]
 
 
 def subdivide(faces: np.ndarray, face_uvs: np.ndarray, n_vertices: int) -> RenderMesh:
@@ -187,11 +210,15 @@ def build_garment_mesh(
     density: float = 0.15,
     tether_slack: float = 0.02,
     pin_attachments: bool = False,
+    limit_paths: list[np.ndarray] | None = None,
 ) -> GarmentMesh:
     """Derive constraints, masses and the render map from a welded proxy mesh (metres).
 
     With `pin_attachments` the attached vertices get zero inverse mass (moved only by their
     joints); otherwise they keep their mass and a solver pulls them with a soft constraint.
+    `limit_paths`: vertex paths (arrays (n, k + 1), one array per k) along mesh edges; each
+    path's ends may be no farther apart than the path's rest length. These coarse stretch
+    limits carry loads across many edges at once, where edge-by-edge sweeps converge slowly.
     """
     rest = np.asarray(rest, np.float64)
     faces = np.asarray(faces, np.int32)
@@ -209,7 +236,10 @@ def build_garment_mesh(
         raise ValueError("a vertex is attached twice")
     if pin_attachments:
         inv_mass[attach_vertex] = 0.0
-    tv, ta, tl = geodesic_tethers(rest, edges, attach_vertex, tether_slack)
+    limit, limit_length = long_range_limits(rest, limit_paths or [])
+    lorder, limit_colours = colour_constraints(limit, n)
+    limit, limit_length = limit[lorder], limit_length[lorder]
+    tv, ta, tl = geodesic_tethers(rest, np.concatenate([edges, bends]), attach_vertex, tether_slack)
 
     def lengths(pairs: np.ndarray) -> np.ndarray:
         return np.linalg.norm(rest[pairs[:, 0]] - rest[pairs[:, 1]], axis=1)
@@ -224,6 +254,9 @@ def build_garment_mesh(
         bend=bends,
         bend_rest=lengths(bends),
         bend_colours=bend_colours,
+        limit=limit,
+        limit_length=limit_length,
+        limit_colours=limit_colours,
         attach_vertex=attach_vertex,
         attach_joint=np.asarray(attach_joint, np.int32),
         attach_offset=np.asarray(attach_offset, np.float64).reshape(-1, 3),

@@ -14,7 +14,10 @@ class SolverParams:
     attach_compliance: float = 1e-4  # m/N pulling attached vertices to their joints
     friction: float = 0.4  # Coulomb coefficient against the body
     margin: float = 0.006  # m kept between cloth and capsule surfaces
+    pinch_depth: float = 0.004  # m a vertex squeezed between two capsules may sit inside them
     max_speed: float = 12.0  # m/s velocity clamp
+    strain_limit: float = 0.06  # after collisions, no edge stretches beyond this (0 = off)
+    strain_limit_passes: int = 2  # sweeps of that limit per substep
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
     collision_passes: int = 2  # push-out passes (overlapping capsules need more than one)
 
@@ -26,10 +29,13 @@ class SolverParams:
             "attach_compliance",
             "friction",
             "margin",
+            "pinch_depth",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.{name} must not be negative, got {getattr(self, name)}")
         if self.max_speed <= 0:
             raise ConfigError(f"solver.max_speed must be positive, got {self.max_speed}")
+        if not 0 <= self.strain_limit < 1 or self.strain_limit_passes < 0:
+            raise ConfigError("solver.strain_limit must be in 0..1 and its passes not negative")
         if self.iterations < 1 or self.collision_passes < 1:
             raise ConfigError("solver.iterations and solver.collision_passes must be at least 1")

@@ -50,14 +50,23 @@ class ReferenceSolver:
                 if it == 0:
                     lam_s = np.zeros(len(m.stretch))
                     lam_b = np.zeros(len(m.bend))
+                    lam_l = np.zeros(len(m.limit))
                     lam_a = np.zeros(len(m.attach_vertex))
                 self._sweep(
                     m.stretch, m.stretch_rest, m.stretch_colours, lam_s, p.stretch_compliance / h**2
                 )
+                self._sweep(m.limit, m.limit_length, m.limit_colours, lam_l, 0.0, unilateral=True)
                 self._sweep(m.bend, m.bend_rest, m.bend_colours, lam_b, p.bend_compliance / h**2)
                 self._attach(target, lam_a, p.attach_compliance / h**2)
                 self._tethers()
             self._collide(x_prev, a, b, a_prev, b_prev)
+            if p.strain_limit > 0:
+                for _ in range(p.strain_limit_passes):
+                    self._sweep(
+                        m.stretch, m.stretch_rest * (1.0 + p.strain_limit), m.stretch_colours,
+                        np.zeros(len(m.stretch)), 0.0, unilateral=True,
+                    )  # fmt: skip
+                self._collide(x_prev, a, b, a_prev, b_prev, friction=0.0)
             finite = np.all(np.isfinite(self.x) & (np.abs(self.x) <= 1e4), axis=1)
             prev_ok = np.all(np.isfinite(x_prev) & (np.abs(x_prev) <= 1e4), axis=1)
             self.x[~finite] = np.where(prev_ok[:, None], x_prev, m.rest)[~finite]
@@ -69,13 +78,15 @@ class ReferenceSolver:
             self.v = vel
         return self.x.copy()
 
-    def _sweep(self, pairs, rest, colours, lam, alpha) -> None:
+    def _sweep(self, pairs, rest, colours, lam, alpha, unilateral=False) -> None:
         w = self.mesh.inv_mass
         for lo, hi in zip(colours[:-1], colours[1:], strict=False):
             i, j = pairs[lo:hi, 0], pairs[lo:hi, 1]
             d = self.x[i] - self.x[j]
             length = np.linalg.norm(d, axis=1)
             ok = (w[i] + w[j] > 0) & (length > 1e-9)
+            if unilateral:
+                ok &= length > rest[lo:hi]
             dl = np.where(
                 ok, (rest[lo:hi] - length - alpha * lam[lo:hi]) / (w[i] + w[j] + alpha), 0.0
             )
@@ -108,8 +119,9 @@ class ReferenceSolver:
             over[:, None], anchor + d * scale[:, None], self.x[m.tether_vertex]
         )
 
-    def _collide(self, x_prev, a, b, a_prev, b_prev) -> None:
+    def _collide(self, x_prev, a, b, a_prev, b_prev, friction=None) -> None:
         p = self.params
+        friction = p.friction if friction is None else friction
         c = self.capsules
         free = np.flatnonzero(self.mesh.inv_mass > 0)
         pos = self.x[free]
@@ -128,11 +140,14 @@ class ReferenceSolver:
             )
             nearest = a[None] + t[..., None] * axis[None]
             radius = c.radius_a[None] + t * (c.radius_b - c.radius_a)[None]
-            dist = np.linalg.norm(pos[:, None, :] - nearest, axis=-1) - radius - p.margin
-            k = np.argmin(dist, axis=1)
+            offset = pos[:, None, :] - nearest
+            norm_all = np.linalg.norm(offset, axis=-1)
+            dist = norm_all - radius - p.margin
+            inside = dist < 0
+            k = np.argmin(np.where(inside, dist, np.inf), axis=1)
             rows = np.arange(len(free))
-            best = dist[rows, k]
-            active &= best < 0
+            best = np.where(inside.any(1), dist[rows, k], 0.0)
+            active &= inside.any(1)
             if not active.any():
                 break
             sel = np.flatnonzero(active)
@@ -143,6 +158,10 @@ class ReferenceSolver:
             n = rel_c / np.maximum(norm, 1e-9)[:, None]
             n[norm < 1e-9] = (0.0, 1.0, 0.0)
             r = radius[sel, ks]
+            count = inside[sel].sum(1)
+            weights = np.where(inside[sel], -dist[sel], 0.0)
+            n_sum = np.einsum("nk,nkc->nc", weights / np.maximum(norm_all[sel], 1e-9), offset[sel])
+            single = count == 1
             if pass_index == 0:
                 tp = np.clip(
                     np.einsum("nc,nc->n", prev[sel] - a_prev[ks], axis_prev[ks])
@@ -153,19 +172,34 @@ class ReferenceSolver:
                 side = prev[sel] - (a_prev[ks] + tp[:, None] * axis_prev[ks])
                 r_prev = c.radius_a[ks] + tp * (c.radius_b[ks] - c.radius_a[ks])
                 side_norm = np.linalg.norm(side, axis=1)
-                flip = (side_norm >= r_prev) & (np.einsum("nc,nc->n", side, n) < 0)
+                flip = single & (side_norm >= r_prev) & (np.einsum("nc,nc->n", side, n) < 0)
                 n[flip] = side[flip] / side_norm[flip, None]
-            pos[sel] = best_c + n * (r + p.margin)[:, None]
-            pushed[sel] += -best[sel]
-            hit_k[sel], hit_t[sel], hit_n[sel] = ks, ts, n
+            sum_norm = np.linalg.norm(n_sum, axis=1)
+            way = np.where(
+                (sum_norm < 1e-9)[:, None], n, n_sum / np.maximum(sum_norm, 1e-9)[:, None]
+            )
+            squeezed = sum_norm < 0.7 * weights.sum(1)
+            depth = -best[sel] - np.where(squeezed, p.margin + p.pinch_depth, 0.0)
+            stop = ~single & (depth <= 0)
+            step = np.where(stop, 0.0, depth) / np.maximum(np.einsum("nc,nc->n", way, n), 0.3)
+            pos[sel] = np.where(
+                single[:, None],
+                best_c + n * (r + p.margin)[:, None],
+                pos[sel] + way * step[:, None],
+            )
+            n = np.where(single[:, None], n, way)
+            moved = ~stop
+            pushed[sel[moved]] += np.where(single, -best[sel], depth)[moved]
+            hit_k[sel[moved]], hit_t[sel[moved]], hit_n[sel[moved]] = ks[moved], ts[moved], n[moved]
+            active[sel[stop]] = False
         hit = np.flatnonzero(hit_k >= 0)
-        if len(hit) and p.friction > 0:
+        if len(hit) and friction > 0:
             k, t, n = hit_k[hit], hit_t[hit, None], hit_n[hit]
             moved = (a[k] + t * (b[k] - a[k])) - (a_prev[k] + t * (b_prev[k] - a_prev[k]))
             rel = (pos[hit] - prev[hit]) - moved
             tangent = rel - np.einsum("nc,nc->n", rel, n)[:, None] * n
             slide = np.linalg.norm(tangent, axis=1)
-            limit = p.friction * pushed[hit]
+            limit = friction * pushed[hit]
             scale = np.where(slide <= limit, 1.0, limit / np.maximum(slide, 1e-12))
             scale[slide <= 1e-12] = 0.0
             pos[hit] -= tangent * scale[:, None]

@@ -18,7 +18,7 @@ from mirrorfit.cloth.capsules import Capsules
 from mirrorfit.cloth.mesh import GarmentMesh
 from mirrorfit.cloth.params import SolverParams
 
-_BIG = 1e30
+MAX_CANDIDATES = 8  # capsules tested per vertex and substep (the nearest, gathered per frame)
 _MAX_COORD = 1e4  # metres: beyond this a vertex is treated like a NaN
 
 
@@ -80,8 +80,13 @@ class XPBDSolver:
         self.inv_mass = scalar(v)
         self.stretch_pair = ti.Vector.field(2, ti.i32, max(self.n_stretch, 1))
         self.stretch_rest, self.stretch_lambda = scalar(self.n_stretch), scalar(self.n_stretch)
+        self.stretch_max = scalar(self.n_stretch)  # strain limit: rest * (1 + limit)
         self.bend_pair = ti.Vector.field(2, ti.i32, max(self.n_bend, 1))
         self.bend_rest, self.bend_lambda = scalar(self.n_bend), scalar(self.n_bend)
+        self.n_limit = len(mesh.limit)
+        self.limit_colours = [int(c) for c in mesh.limit_colours]
+        self.limit_pair = ti.Vector.field(2, ti.i32, max(self.n_limit, 1))
+        self.limit_length, self.limit_lambda = scalar(self.n_limit), scalar(self.n_limit)
         a = self.n_attach
         self.att_vertex, self.att_joint = scalar(a, ti.i32), scalar(a, ti.i32)
         self.att_offset, self.att_target, self.att_lambda = vec(a), vec(a), scalar(a)
@@ -93,6 +98,10 @@ class XPBDSolver:
         self.cap_la, self.cap_lb = vec(k), vec(k)
         self.cap_ra, self.cap_rb = scalar(k), scalar(k)
         self.cap_a, self.cap_b, self.cap_a_prev, self.cap_b_prev = vec(k), vec(k), vec(k), vec(k)
+        self.cap_a0, self.cap_b0, self.cap_travel = vec(k), vec(k), scalar(k)
+        self.cand = ti.field(ti.i32, (max(v, 1), MAX_CANDIDATES))
+        self.cand_gap = ti.field(ti.f32, (max(v, 1), MAX_CANDIDATES))
+        self.n_cand = scalar(v, ti.i32)
         # pose[s, j]: joint j at substep boundary s of the current frame, [R | p] as 3x4.
         self.pose = ti.Matrix.field(3, 4, ti.f32, (max_substeps + 1, max(n_joints, 1)))
         self.guard_events = ti.field(ti.i32, ())
@@ -108,8 +117,11 @@ class XPBDSolver:
         put(self.rest, mesh.rest)
         put(self.stretch_pair, mesh.stretch, np.int32)
         put(self.stretch_rest, mesh.stretch_rest)
+        put(self.stretch_max, mesh.stretch_rest * (1.0 + params.strain_limit))
         put(self.bend_pair, mesh.bend, np.int32)
         put(self.bend_rest, mesh.bend_rest)
+        put(self.limit_pair, mesh.limit, np.int32)
+        put(self.limit_length, mesh.limit_length)
         put(self.att_vertex, mesh.attach_vertex, np.int32)
         put(self.att_joint, mesh.attach_joint, np.int32)
         put(self.att_offset, mesh.attach_offset)
@@ -166,6 +178,7 @@ class XPBDSolver:
             raise ValueError(f"the pose track has {self._pose_substeps} substeps, not {substeps}")
         p = self.params
         h = dt / substeps
+        self._gather_candidates(substeps, dt, p.margin)
         decay = math.exp(-(p.damping if damping is None else damping) * h)
         stretch_alpha = p.stretch_compliance / (h * h)
         bend_alpha = p.bend_compliance / (h * h)
@@ -181,23 +194,38 @@ class XPBDSolver:
                     self.stretch_colours, stretch_alpha, first,
                 )  # fmt: skip
                 self._sweep(
+                    self.limit_pair, self.limit_length, self.limit_lambda,
+                    self.limit_colours, 0.0, first, True,
+                )  # fmt: skip
+                self._sweep(
                     self.bend_pair, self.bend_rest, self.bend_lambda,
                     self.bend_colours, bend_alpha, first,
                 )  # fmt: skip
                 self._solve_attachments(attach_alpha, first)
                 self._solve_tethers()
-            self._collide(p.margin, p.friction, p.collision_passes)
+            self._collide(p.margin, p.friction, p.collision_passes, p.pinch_depth)
+            if p.strain_limit > 0:
+                for _ in range(p.strain_limit_passes):
+                    self._sweep(
+                        self.stretch_pair, self.stretch_max, self.stretch_lambda,
+                        self.stretch_colours, 0.0, 1, True,
+                    )  # fmt: skip
+                self._collide(
+                    p.margin, 0.0, p.collision_passes, p.pinch_depth
+                )  # the limit may not undo contacts
             self._finish(h, p.max_speed)
         return self.positions()
 
-    def _sweep(self, pairs, rest, lam, colours: list[int], alpha: float, first: int) -> None:
+    def _sweep(
+        self, pairs, rest, lam, colours: list[int], alpha: float, first: int, unilateral=False
+    ) -> None:
         if colours[-1] == 0:
             return
         if self.serial:
-            self._solve_distance(pairs, rest, lam, 0, colours[-1], alpha, first, True)
+            self._solve_distance(pairs, rest, lam, 0, colours[-1], alpha, first, True, unilateral)
             return
         for lo, hi in zip(colours[:-1], colours[1:], strict=False):
-            self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, False)
+            self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, False, unilateral)
 
     @property
     def guard_count(self) -> int:
@@ -244,6 +272,7 @@ class XPBDSolver:
         alpha: ti.f32,
         first: ti.i32,
         serial: ti.template(),
+        unilateral: ti.template(),
     ):
         ti.loop_config(serialize=serial)
         for c in range(lo, hi):
@@ -252,7 +281,7 @@ class XPBDSolver:
             w = wi + wj
             d = self.x[i] - self.x[j]
             length = d.norm()
-            if w > 0.0 and length > 1e-9:
+            if w > 0.0 and length > 1e-9 and (not unilateral or length > rest[c]):
                 l0 = 0.0 if first else lam[c]
                 dl = (rest[c] - length - alpha * l0) / (w + alpha)
                 lam[c] = l0 + dl
@@ -296,7 +325,50 @@ class XPBDSolver:
         return a + t * axis, t
 
     @ti.kernel
-    def _collide(self, margin: ti.f32, friction: ti.f32, passes: ti.i32):
+    def _gather_candidates(self, substeps: ti.i32, dt: ti.f32, margin: ti.f32):
+        # How far each capsule's ends travel during the frame (substep rows 0..S).
+        for k in range(self.n_capsules):
+            j = self.cap_joint[k]
+            a0, b0 = self._capsule_at(0, j, k)
+            travel = 0.0
+            for s in range(1, substeps + 1):
+                a, b = self._capsule_at(s, j, k)
+                travel = ti.max(travel, ti.max((a - a0).norm(), (b - b0).norm()))
+            self.cap_travel[k] = travel
+            self.cap_a0[k], self.cap_b0[k] = a0, b0
+        # Per vertex the nearest capsules that could reach it within the frame.
+        for i in range(self.n_vertices):
+            p = self.x[i]
+            reach = margin + 0.02 + (self.v[i].norm() + 1.0) * dt
+            count = 0
+            for k in range(self.n_capsules):
+                a, b = self.cap_a0[k], self.cap_b0[k]
+                axis = b - a
+                t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
+                r = self.cap_ra[k] + t * (self.cap_rb[k] - self.cap_ra[k])
+                gap = (p - (a + t * axis)).norm() - r - self.cap_travel[k]
+                if gap < reach:
+                    # Insert by gap, keeping the MAX_CANDIDATES nearest.
+                    slot = ti.min(count, MAX_CANDIDATES - 1)
+                    if count < MAX_CANDIDATES or gap < self.cand_gap[i, slot]:
+                        while slot > 0 and self.cand_gap[i, slot - 1] > gap:
+                            self.cand[i, slot] = self.cand[i, slot - 1]
+                            self.cand_gap[i, slot] = self.cand_gap[i, slot - 1]
+                            slot -= 1
+                        self.cand[i, slot] = k
+                        self.cand_gap[i, slot] = gap
+                        count = ti.min(count + 1, MAX_CANDIDATES)
+            self.n_cand[i] = count
+
+    @ti.func
+    def _capsule_at(self, s, j, k):
+        m = self.pose[s, j]
+        rot = ti.Matrix([[m[r, c] for c in range(3)] for r in range(3)])
+        pos = ti.Vector([m[0, 3], m[1, 3], m[2, 3]])
+        return pos + rot @ self.cap_la[k], pos + rot @ self.cap_lb[k]
+
+    @ti.kernel
+    def _collide(self, margin: ti.f32, friction: ti.f32, passes: ti.i32, pinch_depth: ti.f32):
         for i in range(self.n_vertices):
             if self.inv_mass[i] > 0.0:
                 p = self.x[i]
@@ -304,32 +376,58 @@ class XPBDSolver:
                 hit_k, hit_t = -1, 0.0
                 hit_n = ti.Vector([0.0, 0.0, 0.0])
                 for pass_index in range(passes):
-                    best, best_k, best_t = _BIG, -1, 0.0
+                    # Every capsule the vertex is inside (within the margin): the deepest, and
+                    # the depth-weighted sum of their normals (the union's way out).
+                    best, best_k, best_t = 0.0, -1, 0.0
                     best_c = ti.Vector([0.0, 0.0, 0.0])
-                    for k in range(self.n_capsules):
+                    n_sum = ti.Vector([0.0, 0.0, 0.0])
+                    depth_sum = 0.0
+                    inside = 0
+                    for m in range(self.n_cand[i]):
+                        k = self.cand[i, m]
                         c, t = self._nearest_on(k, p, False)
                         r = self.cap_ra[k] + t * (self.cap_rb[k] - self.cap_ra[k])
-                        dist = (p - c).norm() - r - margin
-                        if dist < best:
-                            best, best_k, best_t, best_c = dist, k, t, c
-                    if best >= 0.0:
+                        rel = p - c
+                        dist = rel.norm() - r - margin
+                        if dist < 0.0:
+                            inside += 1
+                            n_sum += rel / ti.max(rel.norm(), 1e-9) * (-dist)
+                            depth_sum += -dist
+                            if dist < best:
+                                best, best_k, best_t, best_c = dist, k, t, c
+                    if inside == 0:
                         break
                     rel = p - best_c
                     n = rel / ti.max(rel.norm(), 1e-9)
                     if rel.norm() < 1e-9:
                         n = ti.Vector([0.0, 1.0, 0.0])
                     r = self.cap_ra[best_k] + best_t * (self.cap_rb[best_k] - self.cap_ra[best_k])
-                    if pass_index == 0:
-                        # Came from outside the capsule's previous place but now beyond its
-                        # axis: a fast limb overtook the vertex. Push it back out its own side.
-                        c_prev, t_prev = self._nearest_on(best_k, self.x_prev[i], True)
-                        side = self.x_prev[i] - c_prev
-                        r_prev = self.cap_ra[best_k] + t_prev * (
-                            self.cap_rb[best_k] - self.cap_ra[best_k]
-                        )
-                        if side.norm() >= r_prev and side.dot(n) < 0.0:
-                            n = side / side.norm()
-                    p = best_c + n * (r + margin)
+                    if inside == 1:
+                        if pass_index == 0:
+                            # Came from outside the capsule's previous place but now beyond
+                            # its axis: a fast limb overtook the vertex. Back out its own side.
+                            c_prev, t_prev = self._nearest_on(best_k, self.x_prev[i], True)
+                            side = self.x_prev[i] - c_prev
+                            r_prev = self.cap_ra[best_k] + t_prev * (
+                                self.cap_rb[best_k] - self.cap_ra[best_k]
+                            )
+                            if side.norm() >= r_prev and side.dot(n) < 0.0:
+                                n = side / side.norm()
+                        p = best_c + n * (r + margin)
+                    else:
+                        # Squeezed between overlapping capsules (an armpit): leave along the
+                        # summed normals, but may stay up to pinch_depth inside the surfaces.
+                        way = n_sum / ti.max(n_sum.norm(), 1e-9)
+                        if n_sum.norm() < 1e-9:
+                            way = n
+                        # (Normals that agree, e.g. two capsules of one limb, are no pinch.)
+                        squeezed = n_sum.norm() < 0.7 * depth_sum
+                        depth = -best - (margin + pinch_depth if squeezed else 0.0)
+                        if depth <= 0.0:
+                            break
+                        p = p + way * (depth / ti.max(way.dot(n), 0.3))
+                        best = -depth
+                        n = way
                     pushed += -best
                     hit_k, hit_t, hit_n = best_k, best_t, n
                 if hit_k >= 0 and friction > 0.0:

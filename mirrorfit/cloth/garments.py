@@ -1,0 +1,649 @@
+"""Garments sewn to fit a body: a T-shirt and a dress, as front and back panels.
+
+A panel is the garment's outline seen from the front in the body's bind pose, cut from a
+regular grid (the proxy's resolution): the silhouette of the torso and shoulder capsules (and
+the upper arms up to the sleeve length), widened by the ease, less the openings (neck, hem,
+cuffs or armholes). Front and back share the vertices along the outline except at openings:
+those are the seams. Each panel is first lifted onto the front (back) of the body's offset
+surface, then relaxed: a membrane shrink (uniform Laplacian) against a push-out from the
+capsules, so the shell hugs the body at `ease_cm` and bridges its hollows. The dress's skirt
+is held on a flared elliptic cone lofted from the waist instead. All in centimetres here;
+the GarmentMesh comes out in metres.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from mirrorfit.cloth.capsules import Capsules
+from mirrorfit.cloth.mesh import GarmentMesh, build_garment_mesh
+from mirrorfit.cloth.params import SolverParams
+from mirrorfit.errors import ConfigError
+from mirrorfit.skeleton.roles import find_roles, require_roles
+
+KINDS = ("tshirt", "dress")
+REFERENCE_STATURE_CM = 175.0
+# Joints each garment is cut around (beyond what the body itself needs).
+NEEDED_ROLES = {
+    "tshirt": ("hips", "chest", "upper_arm_l", "upper_arm_r", "forearm_l", "forearm_r"),
+    "dress": (
+        "hips",
+        "chest",
+        "upper_arm_l",
+        "upper_arm_r",
+        "forearm_l",
+        "forearm_r",
+        "thigh_l",
+        "thigh_r",
+        "shin_l",
+        "shin_r",
+    ),
+}
+TORSO_PARTS = ("torso", "shoulder_l", "shoulder_r")
+LIMIT_STRIDES = (4, 10)  # long-range stretch limits span this many grid edges
+TANGENT_RELAX, SHRINK_RELAX = 0.5, 0.25  # fitting: smoothing along and across the surface
+ARMPIT_CLOSE_CM = 3.0  # the outline's notch between arm and torso is rounded this much
+# Open cell kinds (0 = outside the outline: a seam).
+SEAM, NECK, HEM, CUFF = 0, 1, 2, 3
+
+
+@dataclass
+class GarmentConfig:
+    """A garment cut to the body. Lengths are cm for a 175 cm body and scale with its size."""
+
+    kind: str = "tshirt"  # tshirt or dress
+    resolution_cm: float = 2.0  # edge length of the simulated proxy (the render mesh halves it)
+    ease_cm: float = 2.2  # rest gap between the garment and the collision capsules
+    hem_cm: float = 6.0  # tshirt: hem below the hips joint; dress: hem above the knees
+    sleeve_length: float = 0.45  # fraction of the upper arm covered; 0 = sleeveless
+    sleeve_ease_cm: float = 1.0  # extra width of the sleeves
+    neck_width_cm: float = 8.0  # half width of the neck opening
+    neck_drop_front_cm: float = 7.0  # depth of the neckline below the neck joint, front
+    neck_drop_back_cm: float = 2.5  # and back
+    waist: float = 0.35  # dress: waist line as a fraction of hips -> chest
+    flare_deg: float = 14.0  # dress: skirt flare from the waist (widened to clear the hips)
+    density_kg_m2: float = 0.15  # areal density (a cotton jersey)
+    tether_slack: float = 0.04  # long-range tethers allow this much stretch
+    collar: bool = True  # attach the neckline
+    shoulders: bool = True  # attach the shoulder seams
+    shoulder_span: float = 0.6  # ... from the neck out to this fraction of the arm joints' span
+    waistband: bool = False  # attach the waist line (dress)
+    pin_attachments: bool = False  # attached vertices follow their joints exactly
+    relax_iterations: int = 40  # fitting passes (shrink, push out)
+    solver: SolverParams = field(default_factory=SolverParams)
+    roles: dict[str, str] = field(default_factory=dict)  # role -> joint name overrides
+
+    def validate(self) -> None:
+        if self.kind not in KINDS:
+            raise ConfigError(
+                f"garment.kind: unknown kind {self.kind!r} (known: {', '.join(KINDS)})"
+            )
+        if not 0.8 <= self.resolution_cm <= 6.0:
+            raise ConfigError(f"garment.resolution_cm: {self.resolution_cm} is outside 0.8..6 cm")
+        for name in ("ease_cm", "sleeve_ease_cm", "neck_width_cm", "density_kg_m2"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"garment.{name}: must be positive, got {getattr(self, name)}")
+        for name in ("neck_drop_front_cm", "neck_drop_back_cm", "tether_slack"):
+            if getattr(self, name) < 0:
+                raise ConfigError(
+                    f"garment.{name}: must not be negative, got {getattr(self, name)}"
+                )
+        if not 0 <= self.sleeve_length <= 1.5:
+            raise ConfigError(f"garment.sleeve_length: {self.sleeve_length} is outside 0..1.5")
+        if not 0.05 <= self.waist <= 0.9:
+            raise ConfigError(f"garment.waist: {self.waist} is outside 0.05..0.9")
+        if not 0 <= self.flare_deg <= 45:
+            raise ConfigError(f"garment.flare_deg: {self.flare_deg} is outside 0..45 degrees")
+        if self.relax_iterations < 0:
+            raise ConfigError("garment.relax_iterations: must not be negative")
+        self.solver.validate()
+
+
+@dataclass
+class Garment:
+    config: GarmentConfig
+    mesh: GarmentMesh  # metres
+    capsules: Capsules  # the collision body, metres
+    unit_m: float  # metres per world unit of the skeleton
+
+
+def needed_roles(kind: str) -> tuple[str, ...]:
+    return NEEDED_ROLES[kind]
+
+
+def check_skeleton(config: GarmentConfig, skeleton) -> dict[str, int]:
+    """Roles found in the skeleton; a ConfigError names the joints the garment needs and lacks."""
+    roles = find_roles(skeleton, config.roles)
+    require_roles(roles, NEEDED_ROLES[config.kind], f"the {config.kind}")
+    return roles
+
+
+def collision_capsules(body, min_radius_cm: float = 0.8) -> Capsules:
+    """The body's capsules in metres, without the finger- and toe-sized ones."""
+    c = body.capsules
+    keep = np.maximum(c.radius_a, c.radius_b) * body.unit_cm >= min_radius_cm
+    s = body.unit_cm / 100.0
+    return Capsules(
+        np.asarray(c.joint)[keep].astype(np.int32),
+        np.asarray(c.local_a)[keep] * s,
+        np.asarray(c.local_b)[keep] * s,
+        np.asarray(c.radius_a)[keep] * s,
+        np.asarray(c.radius_b)[keep] * s,
+    )
+
+
+# --------------------------------------------------------------------- geometry helpers
+
+
+def _segment_distance(points, a, b, ra, rb):
+    """(N, K) distance to tapered capsules and the axis parameter, in any dimension."""
+    axis = b - a
+    length2 = np.maximum(np.einsum("kc,kc->k", axis, axis), 1e-12)
+    t = np.clip(np.einsum("nkc,kc->nk", points[:, None, :] - a[None], axis) / length2, 0.0, 1.0)
+    nearest = a[None] + t[..., None] * axis[None]
+    dist = np.linalg.norm(points[:, None, :] - nearest, axis=-1) - (ra + t * (rb - ra))[...]
+    return dist, t, nearest
+
+
+def _push_out(points, a, b, ra, rb, gap, passes=3):
+    """Move points out of every capsule to at least `gap` from its surface."""
+    p = points.copy()
+    for _ in range(passes):
+        dist, _, nearest = _segment_distance(p, a, b, ra, rb)
+        k = np.argmin(dist, axis=1)
+        rows = np.arange(len(p))
+        depth = gap - dist[rows, k]
+        inside = depth > 0
+        if not inside.any():
+            break
+        rel = p[inside] - nearest[rows[inside], k[inside]]
+        n = rel / np.maximum(np.linalg.norm(rel, axis=1, keepdims=True), 1e-9)
+        p[inside] += n * depth[inside, None]
+    return p
+
+
+@dataclass
+class _Body:
+    """What fitting needs from a BodyModel, in cm, bind pose."""
+
+    joints: np.ndarray  # (J, 3)
+    rot: np.ndarray  # (J, 3, 3)
+    roles: dict[str, int]
+    a: np.ndarray  # (K, 3) capsule ends
+    b: np.ndarray
+    ra: np.ndarray
+    rb: np.ndarray
+    part: np.ndarray  # (K,) part name per capsule
+    size: float  # stature / 175 cm
+    skin_vertices: np.ndarray  # (V, 3)
+    skin_normals: np.ndarray
+    skin_joint: np.ndarray  # (V,) dominant joint
+
+    def select(self, parts) -> np.ndarray:
+        return np.isin(self.part, parts)
+
+
+def _body_view(body) -> _Body:
+    from mirrorfit.body import PARTS
+
+    u = body.unit_cm
+    pos, rot = body.bind_world_pos, body.bind_world_rot
+    a, b = body.capsules.world(pos[None], rot[None])
+    part = np.array([PARTS[i] for i in body.capsules.part])
+    keep = np.maximum(body.capsules.radius_a, body.capsules.radius_b) * u >= 0.8
+    verts = body.vertices.astype(np.float64) * u
+    dominant = body.skin_joints[np.arange(len(verts)), np.argmax(body.skin_weights, axis=1)]
+    return _Body(
+        joints=pos * u,
+        rot=rot,
+        roles=body.roles,
+        a=a[0][keep] * u,
+        b=b[0][keep] * u,
+        ra=body.capsules.radius_a[keep] * u,
+        rb=body.capsules.radius_b[keep] * u,
+        part=part[keep],
+        size=float(verts[:, 1].max() - verts[:, 1].min()) / REFERENCE_STATURE_CM,
+        skin_vertices=verts,
+        skin_normals=body.normals.astype(np.float64),
+        skin_joint=dominant,
+    )
+
+
+# --------------------------------------------------------------------- the pattern
+
+
+@dataclass
+class _Pattern:
+    x: np.ndarray  # (nx + 1,) node x
+    y: np.ndarray  # (ny + 1,) node y
+    mask: np.ndarray  # (2, nx, ny) cell inside, per panel (front, back)
+    kind: np.ndarray  # (2, nx, ny) open kind of each outside cell
+    skirt_top: float | None  # dress: y of the waist (skirt below), else None
+
+
+def _outline(cfg: GarmentConfig, body: _Body) -> _Pattern:
+    s = body.size
+    h = cfg.resolution_cm * s
+    ease = cfg.ease_cm * s
+    P, R = body.joints, body.roles
+    torso = body.select(TORSO_PARTS)
+    arms = {side: body.select((f"upper_arm_{side}",)) for side in "lr"}
+    y_hips, y_chest = P[R["hips"], 1], P[R["chest"], 1]
+    y_neck = (
+        P[R["neck"], 1] if "neck" in R else P[R["chest"], 1] + 0.5 * (P[R["head"], 1] - y_chest)
+    )
+    dress = cfg.kind == "dress"
+    if dress:
+        y_waist = y_hips + cfg.waist * (y_chest - y_hips)
+        knee = 0.5 * (P[R["shin_l"], 1] + P[R["shin_r"], 1])
+        y_hem = knee + cfg.hem_cm * s
+    else:
+        y_waist = None
+        y_hem = y_hips - cfg.hem_cm * s
+
+    # Sleeve ends (or armholes) and the outline's extent.
+    ends = {}
+    for side in "lr":
+        ua, fa = P[R[f"upper_arm_{side}"]], P[R[f"forearm_{side}"]]
+        ends[side] = (ua[:2], fa[:2])
+    reach = (
+        max(np.abs(ua2 + cfg.sleeve_length * (fa2 - ua2))[0] for ua2, fa2 in ends.values())
+        + 12.0 * s
+    )
+    skirt_half = 0.0
+    if dress:
+        skirt_half = _skirt_profile(cfg, body, y_waist, np.array([y_hem]))[0][0] + 2 * h
+    x_half = max(reach, skirt_half)
+    x = np.arange(-x_half, x_half + h, h)
+    x = x - 0.5 * (x[0] + x[-1]) + P[R["hips"], 0]
+    y0 = y_hem - 2 * h
+    y = np.arange(y0, y_neck + 6.0 * s + 2 * h, h)
+    cx, cy = np.meshgrid(0.5 * (x[1:] + x[:-1]), 0.5 * (y[1:] + y[:-1]), indexing="ij")
+    centres = np.stack([cx.ravel(), cy.ravel()], 1)
+
+    def distance(sel):
+        d, _, _ = _segment_distance(
+            centres, body.a[sel, :2], body.b[sel, :2], body.ra[sel], body.rb[sel]
+        )
+        return d.min(axis=1)
+
+    d_torso = distance(torso)
+    inside = d_torso <= ease
+    cuff = np.zeros(len(centres), bool)
+    for side in "lr":
+        ua, fa = ends[side]
+        axis = fa - ua
+        along = (centres - ua) @ axis / max(axis @ axis, 1e-9)
+        d_arm = distance(arms[side])
+        in_arm = d_arm <= ease + cfg.sleeve_ease_cm * s
+        # Cells nearer this arm than the torso: where sleeves (or armholes) are cut.
+        arm_zone = (d_arm < d_torso) & (d_arm <= ease + 6.0 * s)
+        beyond = along > max(cfg.sleeve_length, -0.05 if cfg.sleeve_length == 0 else 0.0)
+        inside |= in_arm & ~beyond
+        cuff |= arm_zone & beyond
+    inside = inside.reshape(cx.shape)
+    cuff = cuff.reshape(cx.shape)
+    # Close the notch between arm and torso (the armpit) and drop specks.
+    radius = max(1, int(round(ARMPIT_CLOSE_CM * s / h)))
+    disk = np.hypot(*np.mgrid[-radius : radius + 1, -radius : radius + 1]) <= radius
+    inside = ndimage.binary_closing(np.pad(inside, radius + 1), disk)[
+        radius + 1 : -radius - 1, radius + 1 : -radius - 1
+    ]
+
+    hem = cy < y_hem
+    if dress:
+        half_a, _ = _skirt_profile(cfg, body, y_waist, cy[0])
+        skirt = (cy < y_waist) & (np.abs(cx - P[R["hips"], 0]) <= half_a[None, :])
+        inside = np.where(cy < y_waist, skirt, inside)
+    masks, kinds = [], []
+    for drop in (cfg.neck_drop_front_cm * s, cfg.neck_drop_back_cm * s):
+        w = cfg.neck_width_cm * s
+        rel = np.clip(np.abs(cx - P[R["chest"], 0]) / w, 0.0, 1.0)
+        neck = (np.abs(cx - P[R["chest"], 0]) < w) & (cy > y_neck - drop * np.sqrt(1 - rel**2))
+        kind = np.full(cx.shape, SEAM, np.int8)
+        kind[cuff] = CUFF
+        kind[hem] = HEM
+        kind[neck] = NECK
+        m = inside & (kind == SEAM)
+        m = ndimage.binary_opening(m, np.ones((2, 2), bool))  # no strips one cell wide
+        labels, n = ndimage.label(m)
+        if n > 1:
+            m = labels == (np.argmax(np.bincount(labels.ravel())[1:]) + 1)
+        masks.append(m)
+        kinds.append(kind)
+    return _Pattern(x, y, np.stack(masks), np.stack(kinds), y_waist)
+
+
+def _skirt_profile(cfg, body: _Body, y_waist: float, ys: np.ndarray):
+    """Half width and half depth (cm) of the skirt's cone at heights `ys` (below the waist)."""
+    s = body.size
+    ease = cfg.ease_cm * s
+    lower = body.select(("torso", "thigh_l", "thigh_r"))
+    # Body half extents sampled from the waist down to the crotch, plus the ease.
+    hip_x = body.joints[body.roles["hips"], 0]
+    hip_z = body.joints[body.roles["hips"], 2]
+    probe_y = np.linspace(y_waist, body.joints[body.roles["hips"], 1] - 15.0 * s, 12)
+    half_w = np.zeros(len(probe_y))
+    half_d = np.zeros(len(probe_y))
+    for i, yy in enumerate(probe_y):
+        grid = np.linspace(-40 * s, 40 * s, 161)
+        pts_x = np.stack([hip_x + grid, np.full_like(grid, yy), np.full_like(grid, hip_z)], 1)
+        d, _, _ = _segment_distance(
+            pts_x, body.a[lower], body.b[lower], body.ra[lower], body.rb[lower]
+        )
+        hit = d.min(1) <= ease
+        half_w[i] = np.abs(grid[hit]).max() if hit.any() else 0.0
+        pts_z = np.stack([np.full_like(grid, hip_x), np.full_like(grid, yy), hip_z + grid], 1)
+        d, _, _ = _segment_distance(
+            pts_z, body.a[lower], body.b[lower], body.ra[lower], body.rb[lower]
+        )
+        hit = d.min(1) <= ease
+        half_d[i] = np.abs(grid[hit]).max() if hit.any() else 0.0
+    drop = np.maximum(y_waist - probe_y, 1e-6)
+    a0, b0 = half_w[0], half_d[0]
+    slope = np.tan(np.radians(cfg.flare_deg))
+    slope_w = max(slope, np.max((half_w[1:] + 1.0 * s - a0) / drop[1:]))
+    slope_d = max(slope * b0 / max(a0, 1e-6), np.max((half_d[1:] + 1.0 * s - b0) / drop[1:]))
+    below = np.maximum(y_waist - np.asarray(ys, float), 0.0)
+    return a0 + slope_w * below, b0 + slope_d * below
+
+
+# --------------------------------------------------------------------- the mesh
+
+
+@dataclass
+class _Sewn:
+    rest: np.ndarray  # (V, 3) rough positions, cm
+    faces: np.ndarray
+    face_uvs: np.ndarray
+    node_of: np.ndarray  # (V, 3): panel, i, j of each vertex (front id for seams)
+    collar: np.ndarray  # vertex ids
+    seam_vertices: np.ndarray  # front and back share these
+    skirt: np.ndarray  # (V,) bool
+    limit_paths: list  # straight grid-line paths per stride, for the long-range stretch limits
+
+
+def _sew(pattern: _Pattern) -> _Sewn:
+    mask, kind = pattern.mask, pattern.kind
+    _, nx, ny = mask.shape
+    pad_m = np.pad(mask, ((0, 0), (1, 1), (1, 1)))
+    pad_k = np.pad(kind, ((0, 0), (1, 1), (1, 1)))
+    # The four cells around node (i, j) are cells (i-1..i, j-1..j) -> padded (i..i+1, j..j+1).
+    around_m = np.stack(
+        [pad_m[:, di : di + nx + 1, dj : dj + ny + 1] for di in (0, 1) for dj in (0, 1)]
+    )
+    around_k = np.stack(
+        [pad_k[:, di : di + nx + 1, dj : dj + ny + 1] for di in (0, 1) for dj in (0, 1)]
+    )
+    used = around_m.any(axis=0)  # (2, nx+1, ny+1)
+    boundary = used & ~around_m.all(axis=0)
+    # A seam node touches an outside cell that is no opening; where a seam meets an opening
+    # (hem corners, cuff corners, the ends of the shoulder seams) it is still sewn.
+    outside_seam = (~around_m & (around_k == SEAM)).any(axis=0)
+    neck_side = (~around_m & (around_k == NECK)).any(axis=0)
+    seam = boundary & outside_seam
+    weld = seam[0] & seam[1]
+
+    def cells_of(panel):
+        return np.argwhere(mask[panel])
+
+    # A cell whose four corners are all welded would be its own back: drop it.
+    for panel in (0, 1):
+        for i, j in cells_of(panel):
+            if weld[i, j] and weld[i + 1, j] and weld[i + 1, j + 1] and weld[i, j + 1]:
+                raise ConfigError(
+                    "garment outline too thin for its resolution: lower resolution_cm"
+                )
+
+    ids = -np.ones((2, nx + 1, ny + 1), np.int64)
+    front = np.argwhere(used[0])
+    ids[0][used[0]] = np.arange(len(front))
+    back_own = used[1] & ~weld
+    n_front = len(front)
+    ids[1][back_own] = n_front + np.arange(back_own.sum())
+    ids[1][weld] = ids[0][weld]
+    n = n_front + int(back_own.sum())
+    node_of = np.zeros((n, 3), np.int64)
+    node_of[ids[0][used[0]]] = np.c_[np.zeros(n_front, np.int64), front]
+    back_nodes = np.argwhere(back_own)
+    node_of[ids[1][back_own]] = np.c_[np.ones(len(back_nodes), np.int64), back_nodes]
+
+    x, y = pattern.x, pattern.y
+    width = x[-1] - x[0]
+    scale = max(2 * width, y[-1] - y[0])
+    faces, face_uvs = [], []
+    for panel in (0, 1):
+        cells = cells_of(panel)
+        i, j = cells[:, 0], cells[:, 1]
+        c00, c10 = ids[panel, i, j], ids[panel, i + 1, j]
+        c11, c01 = ids[panel, i + 1, j + 1], ids[panel, i, j + 1]
+        w00, w10, w11, w01 = weld[i, j], weld[i + 1, j], weld[i + 1, j + 1], weld[i, j + 1]
+        # Alternate diagonals, but never one joining two seam nodes (it would be shared).
+        main = (i + j) % 2 == 0
+        main = np.where(w00 & w11, False, np.where(w10 & w01, True, main))
+        tri = np.where(
+            main[:, None, None],
+            np.stack([np.stack([c00, c10, c11], 1), np.stack([c00, c11, c01], 1)], 1),
+            np.stack([np.stack([c00, c10, c01], 1), np.stack([c10, c11, c01], 1)], 1),
+        ).reshape(-1, 3)
+        corners = np.stack(
+            [
+                np.stack([i, j], 1),
+                np.stack([i + 1, j], 1),
+                np.stack([i + 1, j + 1], 1),
+                np.stack([i, j + 1], 1),
+            ],
+            1,
+        )
+        pick = np.where(
+            main[:, None, None],
+            np.array([[0, 1, 2], [0, 2, 3]])[None],
+            np.array([[0, 1, 3], [1, 2, 3]])[None],
+        )
+        corner_ij = np.take_along_axis(corners[:, None, :, :], pick[..., None], axis=2).reshape(
+            -1, 3, 2
+        )
+        px, py = x[corner_ij[..., 0]], y[corner_ij[..., 1]]
+        if panel == 0:
+            uv = np.stack([(px - x[0]) / scale, (py - y[0]) / scale], -1)
+        else:
+            tri = tri[:, ::-1]
+            uv = np.stack([(width + x[-1] - px) / scale, (py - y[0]) / scale], -1)[:, ::-1]
+        faces.append(tri)
+        face_uvs.append(uv)
+    faces = np.concatenate(faces).astype(np.int32)
+    face_uvs = np.concatenate(face_uvs)
+    collar = np.unique(np.concatenate([ids[p][neck_side[p] & used[p]] for p in (0, 1)]))
+    limit_paths = _grid_paths(mask, ids, LIMIT_STRIDES)
+    skirt = np.zeros(n, bool)
+    if pattern.skirt_top is not None:
+        skirt = y[node_of[:, 2]] < pattern.skirt_top - 1e-9
+    return _Sewn(
+        rest=np.zeros((n, 3)),
+        faces=faces,
+        face_uvs=face_uvs,
+        node_of=node_of,
+        collar=collar,
+        seam_vertices=np.flatnonzero(weld[node_of[:, 1], node_of[:, 2]] & (node_of[:, 0] == 0)),
+        skirt=skirt,
+        limit_paths=limit_paths,
+    )
+
+
+def _grid_paths(mask: np.ndarray, ids: np.ndarray, strides) -> list[np.ndarray]:
+    """Vertex paths of `k` edges along straight grid lines inside each panel, per stride k."""
+    out = []
+    for panel in (0, 1):
+        m = np.pad(mask[panel], 1)
+        # Grid edge (i, j)-(i+1, j) exists if a cell beside it is inside; so does (i, j)-(i, j+1).
+        along_x = m[1:-1, :-1] | m[1:-1, 1:]  # (nx, ny + 1)
+        along_y = m[:-1, 1:-1] | m[1:, 1:-1]  # (nx + 1, ny)
+        for k in strides:
+            for edges, axis in ((along_x, 0), (along_y, 1)):
+                n = edges.shape[axis]
+                if n < k:
+                    continue
+                run = np.cumsum(np.insert(edges, 0, 0, axis=axis), axis=axis)
+                full = np.take(run, range(k, n + 1), axis=axis) - np.take(
+                    run, range(0, n - k + 1), axis=axis
+                )
+                starts = np.argwhere(full == k)
+                steps = np.arange(k + 1)
+                if axis == 0:
+                    path = ids[panel][starts[:, 0, None] + steps, starts[:, 1, None]]
+                else:
+                    path = ids[panel][starts[:, 0, None], starts[:, 1, None] + steps]
+                out.append(path)
+    return out
+
+
+def _lift(cfg: GarmentConfig, body: _Body, pattern: _Pattern, sewn: _Sewn) -> np.ndarray:
+    """Rough 3D positions: front nodes on the front of the offset body, back nodes behind."""
+    s = body.size
+    ease = cfg.ease_cm * s
+    panel, i, j = sewn.node_of.T
+    px, py = pattern.x[i], pattern.y[j]
+    sel = body.select(TORSO_PARTS + ("upper_arm_l", "upper_arm_r"))
+    zs = np.arange(-40.0, 40.0, 1.0) * s + body.joints[body.roles["hips"], 2]
+    pts = np.stack(np.broadcast_arrays(px[:, None], py[:, None], zs[None]), -1).reshape(-1, 3)
+    d, _, nearest = _segment_distance(pts, body.a[sel], body.b[sel], body.ra[sel], body.rb[sel])
+    hit = (d.min(1) <= ease).reshape(len(px), len(zs))
+    z_front = np.where(hit.any(1), zs[np.where(hit, np.arange(len(zs)), -1).max(1)], np.nan)
+    z_back = np.where(
+        hit.any(1), zs[np.where(hit, np.arange(len(zs)), len(zs)).min(1) % len(zs)], np.nan
+    )
+    centre_z = body.joints[body.roles["chest"], 2]
+    z = np.where(panel == 0, z_front, z_back)
+    welded = np.zeros(len(px), bool)
+    welded[sewn.seam_vertices] = True  # every welded node is a front node on a seam
+    z = np.where(welded & np.isfinite(z_front), 0.5 * (z_front + z_back), z)
+    z = np.where(np.isfinite(z), z, centre_z)
+    if sewn.skirt.any():
+        k = sewn.skirt
+        half_a, half_b = _skirt_profile(cfg, body, pattern.skirt_top, py[k])
+        cx = body.joints[body.roles["hips"], 0]
+        cz = body.joints[body.roles["hips"], 2]
+        bulge = half_b * np.sqrt(np.clip(1 - ((px[k] - cx) / half_a) ** 2, 0, 1))
+        side = np.where(panel[k] == 0, 1.0, -1.0)
+        z[k] = cz + np.where(welded[k], 0.0, side * bulge)
+    return np.stack([px, py, z], 1)
+
+
+def _adjacency(faces: np.ndarray, n: int):
+    """Row-normalised neighbour means over all edges, and over open-boundary edges only."""
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    key = np.sort(e, axis=1)
+    uniq, count = np.unique(key, axis=0, return_counts=True)
+    border = uniq[count == 1]
+
+    def mean(pairs):
+        i = np.r_[pairs[:, 0], pairs[:, 1]]
+        j = np.r_[pairs[:, 1], pairs[:, 0]]
+        a = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)).tocsr()
+        a.data[:] = 1.0
+        deg = np.asarray(a.sum(1)).ravel()
+        return sp.diags(1.0 / np.maximum(deg, 1)) @ a, deg
+
+    all_mean, _ = mean(uniq)
+    border_mean, border_deg = mean(border)
+    return all_mean, border_mean, border_deg > 0
+
+
+def _vertex_normals(p: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    tri = p[faces]
+    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n = np.zeros_like(p)
+    for c in range(3):
+        np.add.at(n, faces[:, c], face_n)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+
+def _relax(cfg, body: _Body, pattern: _Pattern, sewn: _Sewn, p: np.ndarray) -> np.ndarray:
+    s = body.size
+    gap = cfg.ease_cm * s
+    all_mean, border_mean, on_border = _adjacency(sewn.faces, len(p))
+    skirt = sewn.skirt
+    cx = body.joints[body.roles["hips"], 0]
+    cz = body.joints[body.roles["hips"], 2]
+    for _ in range(cfg.relax_iterations):
+        smooth = np.where(on_border[:, None], border_mean @ p, all_mean @ p)
+        step = smooth - p
+        # Slide freely along the surface (even triangles), shrink gently across it (hug the
+        # body, bridge its hollows).
+        n = _vertex_normals(p, sewn.faces)
+        across = np.einsum("vc,vc->v", step, n)[:, None] * n
+        p = p + TANGENT_RELAX * (step - across) + SHRINK_RELAX * across
+        if skirt.any():
+            half_a, half_b = _skirt_profile(cfg, body, pattern.skirt_top, p[skirt, 1])
+            ang = np.arctan2((p[skirt, 2] - cz) / half_b, (p[skirt, 0] - cx) / half_a)
+            p[skirt, 0] = cx + half_a * np.cos(ang)
+            p[skirt, 2] = cz + half_b * np.sin(ang)
+        p = _push_out(p, body.a, body.b, body.ra, body.rb, gap)
+    return p
+
+
+def _bind_to_joints(body: _Body, points_cm: np.ndarray, vertices: np.ndarray, allowed: list[int]):
+    """Joint per vertex (the dominant one of the nearest skin vertex, among `allowed`)."""
+    tree = cKDTree(body.skin_vertices)
+    _, nearest = tree.query(points_cm[vertices])
+    joint = body.skin_joint[nearest]
+    fallback = allowed[0]
+    return np.where(np.isin(joint, allowed), joint, fallback)
+
+
+def build_garment(config: GarmentConfig, body) -> Garment:
+    """Cut, sew and fit the garment to `body` (a mirrorfit.body.BodyModel) in its bind pose."""
+    config.validate()
+    view = _body_view(body)
+    require_roles(view.roles, NEEDED_ROLES[config.kind], f"the {config.kind}")
+    pattern = _outline(config, view)
+    sewn = _sew(pattern)
+    rough = _lift(config, view, pattern, sewn)
+    rest_cm = _relax(config, view, pattern, sewn, rough)
+    R = view.roles
+    s = view.size
+
+    attach = []
+    if config.collar:
+        attach.append((sewn.collar, [R["chest"]] + [R[r] for r in ("neck",) if r in R]))
+    if config.shoulders:
+        seam = sewn.seam_vertices
+        px = rest_cm[seam, 0] - view.joints[R["chest"], 0]
+        arm_x = min(abs(view.joints[R["upper_arm_l"], 0]), abs(view.joints[R["upper_arm_r"], 0]))
+        top = rest_cm[seam, 1] > view.joints[R["upper_arm_l"], 1] - 3.0 * s
+        chosen = seam[top & (np.abs(px) < config.shoulder_span * arm_x)]
+        shoulder_joints = [R["chest"]] + [R[r] for r in ("shoulder_l", "shoulder_r") if r in R]
+        attach.append((chosen, shoulder_joints))
+    if config.waistband and pattern.skirt_top is not None:
+        row = np.abs(rest_cm[:, 1] - pattern.skirt_top) < 0.5 * config.resolution_cm * s
+        trunk = [R[r] for r in ("hips", "spine", "chest") if r in R]
+        attach.append((np.flatnonzero(row & ~sewn.skirt), trunk))
+    vertices, joints = [], []
+    for verts, allowed in attach:
+        verts = np.setdiff1d(verts, np.concatenate(vertices) if vertices else [])
+        vertices.append(verts)
+        joints.append(_bind_to_joints(view, rest_cm, verts, allowed))
+    attach_vertex = np.concatenate(vertices).astype(np.int64) if vertices else np.zeros(0, np.int64)
+    attach_joint = np.concatenate(joints).astype(np.int64) if joints else np.zeros(0, np.int64)
+
+    rest_m = rest_cm / 100.0
+    joint_m = view.joints / 100.0
+    offsets = np.einsum(
+        "aji,aj->ai", view.rot[attach_joint], rest_m[attach_vertex] - joint_m[attach_joint]
+    )
+    mesh = build_garment_mesh(
+        rest_m,
+        sewn.faces,
+        sewn.face_uvs,
+        attach_vertex,
+        attach_joint,
+        offsets,
+        density=config.density_kg_m2,
+        tether_slack=config.tether_slack,
+        pin_attachments=config.pin_attachments,
+        limit_paths=sewn.limit_paths,
+    )
+    return Garment(config, mesh, collision_capsules(body), body.unit_cm / 100.0)
