@@ -1,5 +1,7 @@
 """The procedural body: a closed mannequin on any skeleton, skinned without collapse."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -18,7 +20,7 @@ from mirrorfit.config import load_config
 from mirrorfit.errors import ConfigError
 from mirrorfit.io.bvh import read_bvh
 from mirrorfit.skeleton.builtin import builtin_skeleton
-from mirrorfit.skeleton.kinematics import forward_kinematics
+from mirrorfit.skeleton.kinematics import forward_kinematics, local_rotations, set_rotations
 from mirrorfit.skeleton.model import Skeleton
 from mirrorfit.skeleton.procedural import generate
 
@@ -66,7 +68,7 @@ def test_mesh_is_one_closed_outward_surface(body):
     assert volume > 0, "counter-clockwise seen from outside"
     # Normals point away from the bone the vertex rides on.
     joint = body.skin_joints[np.arange(len(v)), body.skin_weights.argmax(axis=1)]
-    centre = body.bind_world_pos[joint]
+    centre = body.bind_world_pos[body.influence_joint[joint]]
     assert np.allclose(np.linalg.norm(body.normals, axis=1), 1, atol=1e-4)
     outward = np.einsum("ij,ij->i", body.normals, v - centre) > 0
     assert outward.mean() > 0.9
@@ -76,7 +78,17 @@ def test_weights_and_parts(body):
     w, j = body.skin_weights, body.skin_joints
     assert w.shape == j.shape == (len(body.vertices), 4)
     assert np.allclose(w.sum(axis=1), 1, atol=1e-5) and (w >= 0).all()
-    assert j.min() >= 0 and j.max() < body.skeleton.n_joints
+    assert j.min() >= 0 and j.max() < body.n_influences
+    n_joints = body.skeleton.n_joints
+    follows = body.influence_joint
+    assert follows.shape == (body.n_influences,) and body.n_influences > n_joints
+    assert (follows[:n_joints] == np.arange(n_joints)).all()
+    # Twist influences ride on the arms and shins, where the weights use them.
+    limbs = [body.roles[f"{r}_{s}"] for r in ("upper_arm", "forearm", "shin") for s in "lr"]
+    assert set(follows[n_joints:]) == set(limbs)
+    strongest = np.zeros(body.n_influences)
+    np.maximum.at(strongest, j.ravel(), w.ravel())
+    assert (strongest[n_joints:] > 0.15).all(), strongest
     top, bottom = np.argmax(body.vertices[:, 1]), np.argmin(body.vertices[:, 1])
     assert PARTS[body.vertex_part[top]] == "head" and body.is_skin[top]
     assert PARTS[body.vertex_part[bottom]].startswith("foot") and body.is_skin[bottom]
@@ -108,7 +120,7 @@ def test_bind_pose_is_canonical(body):
 def test_skinning_at_bind_pose_is_identity(body):
     wp, wr = forward_kinematics(body.skeleton, body.bind_values[None])
     mats = skinning_matrices(body, wp, wr)
-    assert mats.shape == (1, body.skeleton.n_joints, 4, 4) and mats.dtype == np.float32
+    assert mats.shape == (1, body.n_influences, 4, 4) and mats.dtype == np.float32
     assert np.allclose(mats[0], np.eye(4), atol=1e-5)
     skinned = skin_vertices(body, wp, wr)
     assert skinned.shape == (1, len(body.vertices), 3)
@@ -171,6 +183,54 @@ def test_extreme_motion_has_no_explosion_or_extra_collapse(motion, request):
     for key, value in q.items():
         if key.startswith("section_vs_lbs"):
             assert value > 0.8, (key, q)
+
+
+def _twisted(body, role: str, degrees: np.ndarray):
+    """World transforms (F frames) of the bind pose with both hands turned about the forearm
+    (role "hand") or both upper arms about their own bone (role "upper_arm") by `degrees`."""
+    from scipy.spatial.transform import Rotation
+
+    sk = body.skeleton
+    values = np.repeat(body.bind_values[None], len(degrees), axis=0)
+    local = local_rotations(sk, values)
+    for side in "lr":
+        if role == "hand":  # the hand's offset is the forearm bone, in the forearm's frame
+            joint = body.roles[f"hand_{side}"]
+            axis = sk.offsets[joint]
+        else:  # the forearm's offset is the upper arm bone, in the upper arm's frame
+            joint = body.roles[f"upper_arm_{side}"]
+            axis = sk.offsets[body.roles[f"forearm_{side}"]]
+        axis = axis / np.linalg.norm(axis)
+        turn = Rotation.from_rotvec(np.radians(degrees)[:, None] * axis).as_matrix()
+        local[:, joint] = turn @ local[:, joint] if role == "hand" else local[:, joint] @ turn
+    return forward_kinematics(sk, set_rotations(sk, values, local))
+
+
+def test_twist_bones_keep_a_twisted_wrist(builtin_body):
+    body = builtin_body
+    wp, wr = _twisted(body, "hand", np.linspace(0.0, 165.0, 11))
+    q = skinning_quality(body, wp, wr)
+    # Plain linear blend skinning of the same weights on the skeleton's joints only.
+    plain = replace(body, skin_joints=body.influence_joint[body.skin_joints])
+    q_plain = skinning_quality(plain, wp, wr)
+    for side in "lr":
+        assert q_plain[f"section_hand_{side}"] < 0.3, q_plain  # the candy wrapper
+        assert q[f"section_hand_{side}"] > 0.6, q
+        assert q[f"section_forearm_{side}"] > 0.9, q
+    assert q["max_edge_stretch"] < 2.0, q
+
+
+def test_twist_through_a_half_turn_is_continuous(builtin_body):
+    """A fraction of a twist has two choices past 180 deg; the skin must not jump between them."""
+    body = builtin_body
+    step = 2.0
+    wp, wr = _twisted(body, "upper_arm", np.arange(150.0, 212.0, step))
+    skinned = skin_vertices(body, wp, wr).astype(np.float64) * body.unit_cm
+    jump = np.linalg.norm(np.diff(skinned, axis=0), axis=2).max()
+    # The arm turns rigidly by `step` per frame: points 8 cm off its axis move 0.3 cm.
+    assert jump < 1.5, jump
+    q = skinning_quality(body, wp, wr)
+    assert q["finite"] and q["max_edge_stretch"] < 3.0, q
 
 
 def _winding(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:

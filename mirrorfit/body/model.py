@@ -10,6 +10,7 @@ from mirrorfit.body.charts import SUIT_CHARTS, suit_uv
 from mirrorfit.body.config import BodyConfig
 from mirrorfit.body.layout import PARTS, SKIN_PARTS, Layout, build_layout
 from mirrorfit.body.surface import extract, part_fields, sample_grid, taubin, vertex_normals
+from mirrorfit.body.twist import TwistRig, build_rig, rig_matrices
 from mirrorfit.body.weights import skin_weights
 from mirrorfit.errors import ConfigError
 from mirrorfit.skeleton.model import Skeleton
@@ -27,7 +28,7 @@ class BodyModel:
     vertices: np.ndarray  # (V, 3) float32, bind pose, world units
     normals: np.ndarray  # (V, 3) float32, outward unit normals
     faces: np.ndarray  # (T, 3) int32, counter-clockwise seen from outside
-    skin_joints: np.ndarray  # (V, 4) int32
+    skin_joints: np.ndarray  # (V, 4) int32 influence indices (joints, then twist influences)
     skin_weights: np.ndarray  # (V, 4) float32, rows sum to 1
     vertex_part: np.ndarray  # (V,) int16 index into PARTS
     is_skin: np.ndarray  # (V,) bool: head, hands, feet
@@ -37,6 +38,21 @@ class BodyModel:
     capsules: CapsuleSet
     config: BodyConfig
     chart_names: tuple[str, ...] = SUIT_CHARTS  # name of each chart index
+    twist_rig: TwistRig | None = None  # virtual twist / bend-helper influences after the joints
+    # (n_influences,) the skeleton joint each influence mostly follows (identity for the joints).
+    influence_joint: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.influence_joint is None:
+            extra = self.twist_rig.joint if self.twist_rig is not None else []
+            self.influence_joint = np.concatenate(
+                [np.arange(self.skeleton.n_joints), extra]
+            ).astype(np.int32)
+
+    @property
+    def n_influences(self) -> int:
+        """Skinning influences: the J joints, then the twist rig's."""
+        return len(self.influence_joint)
 
 
 def build_body(
@@ -75,8 +91,9 @@ def build_body(
     fields = part_fields(layout, verts)
     groups = layout.combine(fields, verts[:, 0], verts[:, 1])
     vertex_part = np.argmin(np.stack([fields[p] for p in PARTS], axis=1), axis=1)
+    rig = build_rig(skeleton, roles, bind.world_pos, bind.world_rot)
     joints, weights = skin_weights(
-        skeleton, roles, layout, verts, groups, faces, config.weight_smooth_cm
+        skeleton, roles, layout, verts, groups, faces, config.weight_smooth_cm, rig
     )
     face_chart, corner_uv = suit_uv(layout, verts, faces, vertex_part)
     capsules = fit_capsules(layout, roles, bind.world_pos, bind.world_rot, unit_cm)
@@ -99,6 +116,7 @@ def build_body(
         n_charts=len(SUIT_CHARTS),
         capsules=capsules,
         config=config,
+        twist_rig=rig,
     )
 
 
@@ -147,7 +165,11 @@ def fit_capsules(
 
 
 def skinning_matrices(body: BodyModel, world_pos: np.ndarray, world_rot: np.ndarray) -> np.ndarray:
-    """(F, J, 4, 4) float32: each joint's world transform times its inverse bind transform."""
+    """(F, n_influences, 4, 4) float32 world-from-bind transforms of the skinning influences.
+
+    The first J are the joints' (world transform times inverse bind transform); then the twist
+    rig's (body.influence_joint names the joint each follows). skin_joints index these.
+    """
     world_pos = np.asarray(world_pos, dtype=np.float64).reshape(-1, body.skeleton.n_joints, 3)
     world_rot = np.asarray(world_rot, dtype=np.float64).reshape(-1, body.skeleton.n_joints, 3, 3)
     rel = world_rot @ np.transpose(body.bind_world_rot, (0, 2, 1))[None]
@@ -155,6 +177,11 @@ def skinning_matrices(body: BodyModel, world_pos: np.ndarray, world_rot: np.ndar
     out[..., :3, :3] = rel
     out[..., :3, 3] = world_pos - np.einsum("fjab,jb->fja", rel, body.bind_world_pos)
     out[..., 3, 3] = 1.0
+    if body.twist_rig is not None and len(body.twist_rig):
+        extra = rig_matrices(
+            body.twist_rig, world_pos, world_rot, body.bind_world_pos, body.bind_world_rot
+        )
+        out = np.concatenate([out, extra], axis=1)
     return out.astype(np.float32)
 
 

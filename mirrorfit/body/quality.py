@@ -71,7 +71,8 @@ def skinning_quality(body: BodyModel, world_pos: np.ndarray, world_rot: np.ndarr
         ratio = _section_area(skinned[:, ring].astype(np.float64)) / bind_area
         out[f"section_{role}"] = float(ratio.min())
         # Blending two bones caps what a section can keep: cos(s / 2) for a swing (bend) s and
-        # cos(t / 2)^2 for a twist t; this is how close the weights come to that bound.
+        # cos(t / 2)^2 for a twist t; this is how the skin compares with that plain-LBS bound
+        # (above 1 where the twist and bend-helper influences beat it).
         base, side = role[:-2], role[-2:]
         parent = body.roles[_PARENT[base] + side]
         swing, twist = swing_twist(body, world_rot, parent, body.roles[role])

@@ -11,6 +11,7 @@ import numpy as np
 
 from mirrorfit.body.bind import path_between
 from mirrorfit.body.layout import LIMBS, Layout
+from mirrorfit.body.twist import TwistRig, split_weights
 from mirrorfit.skeleton.model import Skeleton
 
 MAX_INFLUENCES = 4
@@ -68,8 +69,12 @@ def skin_weights(
     groups: dict[str, np.ndarray],
     faces: np.ndarray | None = None,
     smooth_cm: float = 3.0,
+    rig: TwistRig | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(V, 4) joint indices and weights (rows sum to 1) for bind-pose points (cm)."""
+    """(V, 4) influence indices and weights (rows sum to 1) for bind-pose points (cm).
+
+    Influences are the joints, then the rig's twist and helper influences (if a rig is given).
+    """
     n_joints = skeleton.n_joints
     blend = layout.config.weight_blend
     full = np.zeros((len(points), n_joints))
@@ -93,8 +98,18 @@ def skin_weights(
     full[:, trunk_idx] += trunk_w * trunk_share[:, None]
     if faces is not None:
         full = diffuse_weights(points, faces, full, smooth_cm * layout.scale)
-    top = np.argsort(-full, axis=1)[:, :MAX_INFLUENCES]
+    if rig is not None and len(rig):
+        # After the smoothing: the split is smooth already, and diffusing every influence would
+        # spread small weights of very different transforms that the top-4 cut then drops.
+        full = np.concatenate([full, np.zeros((len(points), len(rig)))], axis=1)
+        full = split_weights(rig, full, points, layout.joints_cm)
+    order = np.argsort(-full, axis=1)
+    top = order[:, :MAX_INFLUENCES]
     weights = np.take_along_axis(full, top, axis=1)
+    if full.shape[1] > MAX_INFLUENCES:
+        # Keep the cut continuous: the strongest dropped weight comes off every kept one, so an
+        # influence fades to 0 where it trades places with the next (no seam between vertices).
+        weights -= np.take_along_axis(full, order[:, MAX_INFLUENCES : MAX_INFLUENCES + 1], axis=1)
     weights[weights < 1e-3] = 0.0
     weights /= weights.sum(axis=1, keepdims=True)
     return top.astype(np.int32), weights.astype(np.float32)
