@@ -118,7 +118,10 @@ class SuitRenderer:
         w, h = self.size
         self.samples = max(1, min(int(samples), ctx.max_samples))
         self.cull_back_faces = cull_back_faces
-        self.n_joints = int(np.asarray(body.bind_world_pos).shape[0])
+        # Skinning influences: the joints, then the body's twist and bend helpers (if any).
+        self.n_influences = int(
+            getattr(body, "n_influences", np.asarray(body.bind_world_pos).shape[0])
+        )
         self.mask_threshold = coverage_threshold(self.samples)
 
         self.body_prog = ctx.program(
@@ -159,7 +162,7 @@ class SuitRenderer:
         )
         self.object_prog["u_size"].value = (float(w), float(h))
 
-        self.skin_tex = ctx.texture((4, self.n_joints), 4, dtype="f4")
+        self.skin_tex = ctx.texture((4, self.n_influences), 4, dtype="f4")
         self.skin_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         cells = np.ascontiguousarray(pattern.cells, dtype=np.uint8)
         self.layout_tex = ctx.texture(
@@ -235,10 +238,10 @@ class SuitRenderer:
     def render_rgba(self, skin_matrices: np.ndarray, look: FrameLook) -> np.ndarray:
         """(H, W, 4) uint8, row 0 = top: RGB, and alpha = the body's share of the pixel (0..255).
 
-        skin_matrices: (J, 4, 4) world-from-bind matrices of the skeleton's joints.
+        skin_matrices: (n_influences, 4, 4) world-from-bind matrices of the skinning influences.
         """
         ctx = self.ctx
-        mats = np.asarray(skin_matrices, dtype=np.float32).reshape(self.n_joints, 4, 4)
+        mats = np.asarray(skin_matrices, dtype=np.float32).reshape(self.n_influences, 4, 4)
         self.skin_tex.write(np.ascontiguousarray(mats.transpose(0, 2, 1)).tobytes())
         light_dir = np.asarray(look.light_dir, dtype=np.float64)
         light_dir = light_dir / np.linalg.norm(light_dir)
