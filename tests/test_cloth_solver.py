@@ -144,9 +144,22 @@ def test_tethers_never_bind_at_rest():
     assert len(mesh.tether_vertex) == mesh.n_vertices - 2
 
 
-@pytest.mark.parametrize("pin", [True, False])
-def test_kernels_match_the_numpy_reference(pin):
+def pinching_capsules() -> Capsules:
+    """Two capsules that overlap along their length, like an arm against the torso."""
+    return Capsules(
+        np.array([0, 0]),
+        np.array([[-0.4, 0.1, -0.05], [-0.4, 0.12, 0.06]]),
+        np.array([[0.4, 0.1, -0.05], [0.4, 0.12, 0.06]]),
+        np.array([0.07, 0.05]),
+        np.array([0.06, 0.05]),
+    )
+
+
+@pytest.mark.parametrize("pin,pinch", [(True, False), (False, False), (True, True)])
+def test_kernels_match_the_numpy_reference(pin, pinch):
     mesh, capsules = sheet(pin=pin)
+    if pinch:
+        capsules = pinching_capsules()
     params = SolverParams(iterations=2, bend_compliance=1e-3, attach_compliance=1e-5)
     sim = solver(mesh, capsules, params)
     ref = ReferenceSolver(mesh, capsules, params)

@@ -1,10 +1,13 @@
 """Start Taichi once per process on the requested backend (called by the stage, never on import)."""
 
+import contextlib
+import io
+
 import taichi as ti
 
+from mirrorfit.cloth.params import ARCHES
 from mirrorfit.errors import ConfigError
 
-ARCHES = ("auto", "cpu", "cuda", "vulkan")
 _started: dict[str, str] = {}
 
 
@@ -28,7 +31,8 @@ def init_taichi(arch: str = "auto", cpu_threads: int | None = None) -> str:
         "vulkan": [ti.vulkan],
     }
     for candidate in wanted[arch]:
-        ti.init(arch=candidate, **options)
+        with contextlib.redirect_stdout(io.StringIO()):  # "[Taichi] Starting on arch=..."
+            ti.init(arch=candidate, **options)
         got = ti.lang.impl.current_cfg().arch
         name = "cpu" if got in (ti.x64, ti.arm64) else got.name
         if name == "cpu" and candidate is not ti.cpu:

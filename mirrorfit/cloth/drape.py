@@ -58,7 +58,7 @@ def _start_state(garment: Garment, body: BodyModel, keys: KeyPoses, skeleton, hi
     pos, rot = key_world_poses(skeleton, keys, np.array([0]))
     unit_m = garment.unit_m
     p0, r0 = pos[0, hips] * unit_m, rot[0, hips]
-    pb, rb = body.bind_world_pos[hips] * unit_m, body.bind_world_rot[hips]
+    pb, rb = garment.world_pos[hips] * unit_m, garment.world_rot[hips]
     return (garment.mesh.rest - pb) @ (r0 @ rb.T).T + p0
 
 
@@ -80,7 +80,7 @@ def drape(
         body = build_body(skeleton, reference_values=motion.values[0])
     garment = build_garment(garment_config, body)
     hips = roles["hips"]
-    keys = schedule(skeleton, motion.values, body.bind_values, hips, lead_in_frames, settle_frames)
+    keys = schedule(skeleton, motion.values, garment.local_rot, hips, lead_in_frames, settle_frames)
     solver = XPBDSolver(
         garment.mesh,
         garment.capsules,

@@ -12,6 +12,7 @@ the GarmentMesh comes out in metres.
 """
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -21,6 +22,7 @@ from scipy.spatial import cKDTree
 from mirrorfit.cloth.capsules import Capsules
 from mirrorfit.cloth.mesh import GarmentMesh, build_garment_mesh
 from mirrorfit.cloth.params import SolverParams
+from mirrorfit.config import from_dict, read_toml
 from mirrorfit.errors import ConfigError
 from mirrorfit.skeleton.roles import find_roles, require_roles
 
@@ -44,8 +46,10 @@ NEEDED_ROLES = {
 }
 TORSO_PARTS = ("torso", "shoulder_l", "shoulder_r")
 LIMIT_STRIDES = (4, 10)  # long-range stretch limits span this many grid edges
+BORDER_STRIDES = (2, 5)  # ... and this many edges along hems, cuffs and necklines
 TANGENT_RELAX, SHRINK_RELAX = 0.5, 0.25  # fitting: smoothing along and across the surface
 ARMPIT_CLOSE_CM = 3.0  # the outline's notch between arm and torso is rounded this much
+CUT_ARMPIT_WEDGE = False
 # Open cell kinds (0 = outside the outline: a seam).
 SEAM, NECK, HEM, CUFF = 0, 1, 2, 3
 
@@ -55,10 +59,10 @@ class GarmentConfig:
     """A garment cut to the body. Lengths are cm for a 175 cm body and scale with its size."""
 
     kind: str = "tshirt"  # tshirt or dress
-    resolution_cm: float = 2.0  # edge length of the simulated proxy (the render mesh halves it)
-    ease_cm: float = 2.2  # rest gap between the garment and the collision capsules
+    resolution_cm: float = 1.25  # edge length of the simulated proxy (the render mesh halves it)
+    ease_cm: float = 3.5  # rest gap between the garment and the collision capsules
     hem_cm: float = 6.0  # tshirt: hem below the hips joint; dress: hem above the knees
-    sleeve_length: float = 0.45  # fraction of the upper arm covered; 0 = sleeveless
+    sleeve_length: float = 0.35  # fraction of the upper arm covered; 0 = sleeveless
     sleeve_ease_cm: float = 1.0  # extra width of the sleeves
     neck_width_cm: float = 8.0  # half width of the neck opening
     neck_drop_front_cm: float = 7.0  # depth of the neckline below the neck joint, front
@@ -72,6 +76,7 @@ class GarmentConfig:
     shoulder_span: float = 0.6  # ... from the neck out to this fraction of the arm joints' span
     waistband: bool = False  # attach the waist line (dress)
     pin_attachments: bool = False  # attached vertices follow their joints exactly
+    arm_down_deg: float = 65.0  # the pose it is cut in: arms this far below horizontal
     relax_iterations: int = 40  # fitting passes (shrink, push out)
     solver: SolverParams = field(default_factory=SolverParams)
     roles: dict[str, str] = field(default_factory=dict)  # role -> joint name overrides
@@ -97,9 +102,48 @@ class GarmentConfig:
             raise ConfigError(f"garment.waist: {self.waist} is outside 0.05..0.9")
         if not 0 <= self.flare_deg <= 45:
             raise ConfigError(f"garment.flare_deg: {self.flare_deg} is outside 0..45 degrees")
+        if not 20 <= self.arm_down_deg <= 70:
+            raise ConfigError(
+                f"garment.arm_down_deg: {self.arm_down_deg} is outside 20..70 degrees"
+            )
         if self.relax_iterations < 0:
             raise ConfigError("garment.relax_iterations: must not be negative")
         self.solver.validate()
+
+
+# The built-in garments: the defaults above are the T-shirt; the dress changes these.
+PRESETS: dict[str, dict] = {
+    "tshirt": {},
+    "dress": {
+        "kind": "dress",
+        "resolution_cm": 2.0,
+        "hem_cm": 4.0,
+        "sleeve_length": 0.0,
+        "neck_drop_front_cm": 9.0,
+        "neck_drop_back_cm": 4.0,
+        "density_kg_m2": 0.12,
+        "waistband": True,
+    },
+}
+
+
+def preset(name: str) -> GarmentConfig:
+    return from_dict(GarmentConfig, PRESETS[name], f"garment {name}")
+
+
+def load_garment(spec: str | Path) -> GarmentConfig:
+    """A built-in garment by name, or a TOML file on top of the preset of its `kind`."""
+    if str(spec) in PRESETS:
+        return preset(str(spec))
+    path = Path(spec)
+    if not path.exists():
+        raise ConfigError(f"{spec}: no such garment file (built-in garments: {', '.join(PRESETS)})")
+    data = read_toml(path)
+    data = data.get("garment", data)
+    kind = data.get("kind", "tshirt")
+    if kind not in PRESETS:
+        raise ConfigError(f"{path}.kind: unknown kind {kind!r} (known: {', '.join(KINDS)})")
+    return from_dict(GarmentConfig, data, str(path), preset(kind))
 
 
 @dataclass
@@ -108,6 +152,9 @@ class Garment:
     mesh: GarmentMesh  # metres
     capsules: Capsules  # the collision body, metres
     unit_m: float  # metres per world unit of the skeleton
+    local_rot: np.ndarray  # (J, 3, 3) joint rotations of the pose it was cut in (the lead-in start)
+    world_pos: np.ndarray  # (J, 3) that pose, world units
+    world_rot: np.ndarray  # (J, 3, 3)
 
 
 def needed_roles(kind: str) -> tuple[str, ...]:
@@ -179,22 +226,53 @@ class _Body:
     part: np.ndarray  # (K,) part name per capsule
     size: float  # stature / 175 cm
     skin_vertices: np.ndarray  # (V, 3)
-    skin_normals: np.ndarray
     skin_joint: np.ndarray  # (V,) dominant joint
 
     def select(self, parts) -> np.ndarray:
         return np.isin(self.part, parts)
 
 
-def _body_view(body) -> _Body:
-    from mirrorfit.body import PARTS
+def dressing_pose(body, arm_down_deg: float):
+    """The bind pose with the arms lowered to `arm_down_deg`: (local rot, world pos, world rot).
+
+    Each upper arm and everything below it turn about the body's forward axis at the shoulder.
+    """
+    from mirrorfit.skeleton.kinematics import local_rotations
+
+    skeleton = body.skeleton
+    pos = body.bind_world_pos.copy()
+    rot = body.bind_world_rot.copy()
+    local = local_rotations(skeleton, body.bind_values[None])[0]
+    extra = np.radians(arm_down_deg - body.config.arm_down_deg)
+    for side, sign in (("l", -1.0), ("r", 1.0)):
+        top = body.roles[f"upper_arm_{side}"]
+        c, s_ = np.cos(sign * extra), np.sin(sign * extra)
+        turn = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        below = [j for j in range(skeleton.n_joints) if _descends(skeleton, j, top)]
+        pivot = pos[top].copy()
+        pos[below] = pivot + (pos[below] - pivot) @ turn.T
+        rot[below] = turn @ rot[below]
+        parent = int(skeleton.parents[top])
+        local[top] = rot[parent].T @ rot[top] if parent >= 0 else rot[top]
+    return local, pos, rot
+
+
+def _descends(skeleton, joint: int, top: int) -> bool:
+    while joint >= 0:
+        if joint == top:
+            return True
+        joint = int(skeleton.parents[joint])
+    return False
+
+
+def _body_view(body, pos: np.ndarray, rot: np.ndarray) -> _Body:
+    from mirrorfit.body import PARTS, skin_vertices
 
     u = body.unit_cm
-    pos, rot = body.bind_world_pos, body.bind_world_rot
     a, b = body.capsules.world(pos[None], rot[None])
     part = np.array([PARTS[i] for i in body.capsules.part])
     keep = np.maximum(body.capsules.radius_a, body.capsules.radius_b) * u >= 0.8
-    verts = body.vertices.astype(np.float64) * u
+    verts = skin_vertices(body, pos[None], rot[None])[0].astype(np.float64) * u
     dominant = body.skin_joints[np.arange(len(verts)), np.argmax(body.skin_weights, axis=1)]
     return _Body(
         joints=pos * u,
@@ -207,7 +285,6 @@ def _body_view(body) -> _Body:
         part=part[keep],
         size=float(verts[:, 1].max() - verts[:, 1].min()) / REFERENCE_STATURE_CM,
         skin_vertices=verts,
-        skin_normals=body.normals.astype(np.float64),
         skin_joint=dominant,
     )
 
@@ -273,6 +350,7 @@ def _outline(cfg: GarmentConfig, body: _Body) -> _Pattern:
     d_torso = distance(torso)
     inside = d_torso <= ease
     cuff = np.zeros(len(centres), bool)
+    wedge = np.zeros(len(centres), bool)
     for side in "lr":
         ua, fa = ends[side]
         axis = fa - ua
@@ -284,14 +362,21 @@ def _outline(cfg: GarmentConfig, body: _Body) -> _Pattern:
         beyond = along > max(cfg.sleeve_length, -0.05 if cfg.sleeve_length == 0 else 0.0)
         inside |= in_arm & ~beyond
         cuff |= arm_zone & beyond
+        # The web the widened outlines would span under the arm, outside both body parts:
+        # left out, so the underarm seam meets the side seam at the armpit itself.
+        down = np.array([axis[1], -axis[0]]) * (1.0 if side == "l" else -1.0)
+        below = (centres - ua) @ down > 0
+        wedge |= below & (d_arm > 0) & (d_torso > 0) & (along > 0)
     inside = inside.reshape(cx.shape)
     cuff = cuff.reshape(cx.shape)
-    # Close the notch between arm and torso (the armpit) and drop specks.
+    # Round the notch between arm and torso a little and drop specks.
     radius = max(1, int(round(ARMPIT_CLOSE_CM * s / h)))
     disk = np.hypot(*np.mgrid[-radius : radius + 1, -radius : radius + 1]) <= radius
     inside = ndimage.binary_closing(np.pad(inside, radius + 1), disk)[
         radius + 1 : -radius - 1, radius + 1 : -radius - 1
     ]
+    if CUT_ARMPIT_WEDGE:
+        inside &= ~wedge.reshape(cx.shape)
 
     hem = cy < y_hem
     if dress:
@@ -421,8 +506,14 @@ def _sew(pattern: _Pattern) -> _Sewn:
         c00, c10 = ids[panel, i, j], ids[panel, i + 1, j]
         c11, c01 = ids[panel, i + 1, j + 1], ids[panel, i, j + 1]
         w00, w10, w11, w01 = weld[i, j], weld[i + 1, j], weld[i + 1, j + 1], weld[i, j + 1]
-        # Alternate diagonals, but never one joining two seam nodes (it would be shared).
+        # Alternate diagonals; at an outline corner through the corner (no loose ear
+        # triangles); never one joining two seam nodes (it would be shared).
         main = (i + j) % 2 == 0
+        pm = pad_m[panel]
+        left, right = ~pm[i, j + 1], ~pm[i + 2, j + 1]
+        below, above = ~pm[i + 1, j], ~pm[i + 1, j + 2]
+        main = np.where((left & below) | (right & above), True, main)
+        main = np.where((left & above) | (right & below), False, main)
         main = np.where(w00 & w11, False, np.where(w10 & w01, True, main))
         tri = np.where(
             main[:, None, None],
@@ -457,7 +548,7 @@ def _sew(pattern: _Pattern) -> _Sewn:
     faces = np.concatenate(faces).astype(np.int32)
     face_uvs = np.concatenate(face_uvs)
     collar = np.unique(np.concatenate([ids[p][neck_side[p] & used[p]] for p in (0, 1)]))
-    limit_paths = _grid_paths(mask, ids, LIMIT_STRIDES)
+    limit_paths = _grid_paths(mask, ids, LIMIT_STRIDES) + _border_paths(faces, BORDER_STRIDES)
     skirt = np.zeros(n, bool)
     if pattern.skirt_top is not None:
         skirt = y[node_of[:, 2]] < pattern.skirt_top - 1e-9
@@ -471,6 +562,38 @@ def _sew(pattern: _Pattern) -> _Sewn:
         skirt=skirt,
         limit_paths=limit_paths,
     )
+
+
+def _border_paths(faces: np.ndarray, strides) -> list[np.ndarray]:
+    """Vertex paths of k edges along the open borders (hem, cuffs, neckline): a hem tape."""
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    uniq, count = np.unique(e, axis=0, return_counts=True)
+    border = uniq[count == 1]
+    nxt: dict[int, list[int]] = {}
+    for a, b in border.tolist():
+        nxt.setdefault(a, []).append(b)
+        nxt.setdefault(b, []).append(a)
+    out = []
+    seen: set[int] = set()
+    for start in sorted(nxt):
+        if start in seen or len(nxt[start]) != 2:
+            continue
+        loop, prev, cur = [start], -1, start
+        while True:
+            seen.add(cur)
+            options = [v for v in nxt[cur] if v != prev]
+            if not options or len(nxt[cur]) != 2:
+                break
+            prev, cur = cur, options[0]
+            if cur == start:
+                break
+            loop.append(cur)
+        ring = np.array(loop + loop, np.int64)  # closed loops wrap around
+        n = len(loop)
+        for k in strides:
+            if n > 2 * k:
+                out.append(np.stack([ring[i : i + k + 1] for i in range(n)]))
+    return out
 
 
 def _grid_paths(mask: np.ndarray, ids: np.ndarray, strides) -> list[np.ndarray]:
@@ -595,9 +718,10 @@ def _bind_to_joints(body: _Body, points_cm: np.ndarray, vertices: np.ndarray, al
 
 
 def build_garment(config: GarmentConfig, body) -> Garment:
-    """Cut, sew and fit the garment to `body` (a mirrorfit.body.BodyModel) in its bind pose."""
+    """Cut, sew and fit the garment to `body` (a mirrorfit.body.BodyModel) in its dressing pose."""
     config.validate()
-    view = _body_view(body)
+    local_rot, pose_pos, pose_rot = dressing_pose(body, config.arm_down_deg)
+    view = _body_view(body, pose_pos, pose_rot)
     require_roles(view.roles, NEEDED_ROLES[config.kind], f"the {config.kind}")
     pattern = _outline(config, view)
     sewn = _sew(pattern)
@@ -646,4 +770,6 @@ def build_garment(config: GarmentConfig, body) -> Garment:
         pin_attachments=config.pin_attachments,
         limit_paths=sewn.limit_paths,
     )
-    return Garment(config, mesh, collision_capsules(body), body.unit_cm / 100.0)
+    return Garment(
+        config, mesh, collision_capsules(body), body.unit_cm / 100.0, local_rot, pose_pos, pose_rot
+    )

@@ -4,6 +4,8 @@ from dataclasses import dataclass
 
 from mirrorfit.errors import ConfigError
 
+ARCHES = ("auto", "cpu", "cuda", "vulkan")  # Taichi backends the solver may run on
+
 
 @dataclass
 class SolverParams:
@@ -14,10 +16,11 @@ class SolverParams:
     attach_compliance: float = 1e-4  # m/N pulling attached vertices to their joints
     friction: float = 0.4  # Coulomb coefficient against the body
     margin: float = 0.006  # m kept between cloth and capsule surfaces
-    pinch_depth: float = 0.004  # m a vertex squeezed between two capsules may sit inside them
+    pinch_depth: float = 0.004  # m a vertex squeezed between two capsules may stay inside them
     max_speed: float = 12.0  # m/s velocity clamp
     strain_limit: float = 0.06  # after collisions, no edge stretches beyond this (0 = off)
-    strain_limit_passes: int = 2  # sweeps of that limit per substep
+    strain_limit_passes: int = 4  # sweeps of that limit per substep
+    recollide: bool = True  # collide again after the strain limit
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
     collision_passes: int = 2  # push-out passes (overlapping capsules need more than one)
 
@@ -29,7 +32,6 @@ class SolverParams:
             "attach_compliance",
             "friction",
             "margin",
-            "pinch_depth",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.{name} must not be negative, got {getattr(self, name)}")

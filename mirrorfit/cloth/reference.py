@@ -178,20 +178,27 @@ class ReferenceSolver:
             way = np.where(
                 (sum_norm < 1e-9)[:, None], n, n_sum / np.maximum(sum_norm, 1e-9)[:, None]
             )
-            squeezed = sum_norm < 0.7 * weights.sum(1)
-            depth = -best[sel] - np.where(squeezed, p.margin + p.pinch_depth, 0.0)
-            stop = ~single & (depth <= 0)
-            step = np.where(stop, 0.0, depth) / np.maximum(np.einsum("nc,nc->n", way, n), 0.3)
-            pos[sel] = np.where(
-                single[:, None],
-                best_c + n * (r + p.margin)[:, None],
-                pos[sel] + way * step[:, None],
-            )
-            n = np.where(single[:, None], n, way)
-            moved = ~stop
-            pushed[sel[moved]] += np.where(single, -best[sel], depth)[moved]
-            hit_k[sel[moved]], hit_t[sel[moved]], hit_n[sel[moved]] = ks[moved], ts[moved], n[moved]
-            active[sel[stop]] = False
+            squeezed = ~single & (sum_norm < 0.7 * weights.sum(1))
+            agree = ~single & ~squeezed
+            # The second deepest capsule (for the interface between two).
+            ranked = np.sort(np.where(inside[sel], dist[sel], 0.0), axis=1)
+            second = ranked[:, 1] if ranked.shape[1] > 1 else np.zeros(len(sel))
+            shift = 0.5 * (second - best[sel])
+            depth = -0.5 * (best[sel] + second) - p.margin - p.pinch_depth
+            way_dot = np.einsum("nc,nc->n", way, n)
+            new = pos[sel].copy()
+            new[single] = (best_c + n * (r + p.margin)[:, None])[single]
+            new[agree] = (pos[sel] + way * (-best[sel] / np.maximum(way_dot, 0.3))[:, None])[agree]
+            sq = pos[sel] + n * shift[:, None]
+            sq += way * (np.maximum(depth, 0.0) / np.maximum(np.abs(way_dot), 0.3))[:, None]
+            new[squeezed] = sq[squeezed]
+            pos[sel] = new
+            pushed[sel] += np.where(squeezed, shift + np.maximum(depth, 0.0), -best[sel])
+            n = np.where(agree[:, None], way, n)
+            keep = ~squeezed
+            hit_k[sel[keep]], hit_t[sel[keep]], hit_n[sel[keep]] = ks[keep], ts[keep], n[keep]
+            hit_k[sel[squeezed]] = -1
+            active[sel[squeezed]] = False
         hit = np.flatnonzero(hit_k >= 0)
         if len(hit) and friction > 0:
             k, t, n = hit_k[hit], hit_t[hit, None], hit_n[hit]

@@ -58,12 +58,13 @@ def slerp(q0: np.ndarray, q1: np.ndarray, w) -> np.ndarray:
 def schedule(
     skeleton: Skeleton,
     values: np.ndarray,
-    bind_values: np.ndarray,
+    start_rot: np.ndarray,
     hips: int,
     lead_in: int,
     settle: int,
 ) -> KeyPoses:
-    """Keys: bind pose, `lead_in` blend keys to frame 0, `settle` copies of it, the motion.
+    """Keys: the start pose (local rotations (J, 3, 3) the garment was cut in), `lead_in` blend
+    keys to frame 0, `settle` copies of it, then the motion.
 
     The hips (and the joints above them) keep frame 0's transform through the lead-in, so the
     blend only bends the limbs; the garment starts as its rest shape moved rigidly with them.
@@ -73,15 +74,13 @@ def schedule(
     values = np.atleast_2d(values)
     motion_rot = local_rotations(skeleton, values)
     motion_trans = local_translations(skeleton, values)
-    bind_rot = local_rotations(skeleton, bind_values[None])[0]
-    bind_trans = local_translations(skeleton, bind_values[None])[0]
     carried = np.zeros(skeleton.n_joints, bool)
     j = hips
     while j >= 0:
         carried[j] = True
         j = int(skeleton.parents[j])
-    start_rot = np.where(carried[:, None, None], motion_rot[0], bind_rot)
-    start_trans = np.where(carried[:, None], motion_trans[0], bind_trans)
+    start_rot = np.where(carried[:, None, None], motion_rot[0], start_rot)
+    start_trans = motion_trans[0]  # the body was bound to frame 0: the same bone offsets
     q_start = _quats(start_rot)
     q_first = _quats(motion_rot[0])
     q_first = np.where(np.sum(q_first * q_start, -1, keepdims=True) < 0, -q_first, q_first)

@@ -210,9 +210,8 @@ class XPBDSolver:
                         self.stretch_pair, self.stretch_max, self.stretch_lambda,
                         self.stretch_colours, 0.0, 1, True,
                     )  # fmt: skip
-                self._collide(
-                    p.margin, 0.0, p.collision_passes, p.pinch_depth
-                )  # the limit may not undo contacts
+                if p.recollide:  # the limit may not undo contacts
+                    self._collide(p.margin, 0.0, p.collision_passes, p.pinch_depth)
             self._finish(h, p.max_speed)
         return self.positions()
 
@@ -382,6 +381,7 @@ class XPBDSolver:
                     best_c = ti.Vector([0.0, 0.0, 0.0])
                     n_sum = ti.Vector([0.0, 0.0, 0.0])
                     depth_sum = 0.0
+                    second = 0.0
                     inside = 0
                     for m in range(self.n_cand[i]):
                         k = self.cand[i, m]
@@ -394,7 +394,10 @@ class XPBDSolver:
                             n_sum += rel / ti.max(rel.norm(), 1e-9) * (-dist)
                             depth_sum += -dist
                             if dist < best:
+                                second = best
                                 best, best_k, best_t, best_c = dist, k, t, c
+                            elif dist < second:
+                                second = dist
                     if inside == 0:
                         break
                     rel = p - best_c
@@ -415,18 +418,24 @@ class XPBDSolver:
                                 n = side / side.norm()
                         p = best_c + n * (r + margin)
                     else:
-                        # Squeezed between overlapping capsules (an armpit): leave along the
-                        # summed normals, but may stay up to pinch_depth inside the surfaces.
                         way = n_sum / ti.max(n_sum.norm(), 1e-9)
                         if n_sum.norm() < 1e-9:
                             way = n
-                        # (Normals that agree, e.g. two capsules of one limb, are no pinch.)
-                        squeezed = n_sum.norm() < 0.7 * depth_sum
-                        depth = -best - (margin + pinch_depth if squeezed else 0.0)
-                        if depth <= 0.0:
+                        if n_sum.norm() < 0.7 * depth_sum:
+                            # Squeezed between capsules that overlap (an armpit): no way out
+                            # keeps the cloth whole. Onto the interface (as deep in one as in
+                            # the other), then out along the summed normals until at most
+                            # pinch_depth deep.
+                            shift = 0.5 * (second - best)
+                            p = p + n * shift
+                            depth = -0.5 * (best + second) - margin - pinch_depth
+                            if depth > 0.0:
+                                p = p + way * (depth / ti.max(ti.abs(way.dot(n)), 0.3))
+                            pushed += shift + ti.max(depth, 0.0)
+                            hit_k, hit_t, hit_n = -1, 0.0, way
                             break
-                        p = p + way * (depth / ti.max(way.dot(n), 0.3))
-                        best = -depth
+                        # Normals that agree (capsules of one limb): out along their sum.
+                        p = p + way * (-best / ti.max(way.dot(n), 0.3))
                         n = way
                     pushed += -best
                     hit_k, hit_t, hit_n = best_k, best_t, n

@@ -1,0 +1,168 @@
+"""Cloth benchmark: speed and drape quality over motion clips.
+
+    .venv/bin/python benchmarks/bench_cloth.py                  # walk, run, kick, dance; T-shirt
+    .venv/bin/python benchmarks/bench_cloth.py --garment dress
+    .venv/bin/python benchmarks/bench_cloth.py --set robustness # every run/kick/punch/dance clip
+    .venv/bin/python benchmarks/bench_cloth.py --clips PATH.bvh ... --json out.json
+
+Per clip: simulated frames per second (substeps included; the first frame, where Taichi
+compiles, is timed apart), substeps, vertices, the largest edge strain and the share of frames
+whose largest strain is within 10 %, penetration counts (vertices more than 5 mm inside the
+collision capsules), the farthest vertex from the capsules and NaN/Inf. Without
+../shared/mocap/bandai-namco-1 the built-in walk, wave and babble motions stand in.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+MOCAP = ROOT.parent / "shared" / "mocap" / "bandai-namco-1"
+SETS = {
+    "default": ("walk_normal_001", "run_normal_001", "kick_normal_001", "dance-short_normal_001"),
+    "robustness": ("run_", "kick_", "punch_", "dance"),
+}
+
+
+def clip_paths(which: str, mocap: Path) -> list[Path]:
+    names = sorted(p for p in mocap.glob("*.bvh"))
+    if which == "default":
+        return [p for key in SETS["default"] for p in names if p.stem.endswith(key)]
+    return [
+        p for p in names if any(p.stem.split("dataset-1_")[-1].startswith(k) for k in SETS[which])
+    ]
+
+
+def motions(args):
+    from mirrorfit.io.bvh import read_bvh
+
+    if args.clips:
+        for path in args.clips:
+            yield Path(path).stem, read_bvh(path)
+        return
+    if MOCAP.is_dir() and any(MOCAP.glob("*.bvh")):
+        for path in clip_paths(args.set, MOCAP):
+            yield path.stem.replace("dataset-1_", ""), read_bvh(path)
+        return
+    from mirrorfit.skeleton.procedural import generate
+
+    for kind in ("walk", "wave", "babble"):
+        yield f"builtin-{kind}", generate(kind, 150, 0)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawTextHelpFormatter
+    )
+    parser.add_argument("--garment", default="tshirt", help="tshirt, dress or a TOML file")
+    parser.add_argument("--set", choices=sorted(SETS), default="default")
+    parser.add_argument("--clips", nargs="*", help="BVH files instead of a set")
+    parser.add_argument("--substeps", type=int, default=None, help="default: the stage's")
+    parser.add_argument("--frames", type=int, default=0, help="at most this many frames a clip")
+    parser.add_argument("--fps", type=float, default=0.0, help="resample clips (0: keep)")
+    parser.add_argument("--arch", default="cpu")
+    parser.add_argument("--threads", type=int, default=0)
+    parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument(
+        "--solver", default="{}", help="solver overrides as JSON, e.g. '{\"strain_limit\": 0.05}'"
+    )
+    args = parser.parse_args(argv)
+
+    from mirrorfit.cloth.backend import init_taichi
+    from mirrorfit.cloth.drape import drape
+    from mirrorfit.cloth.garments import GarmentConfig, load_garment
+    from mirrorfit.cloth.metrics import drape_stats
+    from mirrorfit.config import from_dict
+    from mirrorfit.skeleton.resample import resample
+    from mirrorfit.stages.simulate import SimulateConfig
+
+    defaults = SimulateConfig()
+    substeps = args.substeps or defaults.substeps
+    t0 = time.perf_counter()
+    arch = init_taichi(args.arch, args.threads or None)
+    init_s = time.perf_counter() - t0
+    garment = load_garment(args.garment)
+    overrides = json.loads(args.solver)
+    if overrides:
+        garment = from_dict(GarmentConfig, {"solver": overrides}, "--solver", garment)
+    rows = []
+    header = (
+        f"{'clip':34s} {'frames':>6s} {'fps':>6s} {'compile':>7s} {'V':>5s} {'R':>6s} "
+        f"{'maxstr':>6s} {'ok10%':>6s} {'pen%max':>7s} {'penfr':>5s} {'depth':>6s} {'far':>5s} nan"
+    )
+    print(f"garment {args.garment}, {substeps} substeps, arch {arch} (init {init_s:.2f} s)")
+    print(header)
+    for name, motion in motions(args):
+        if args.fps:
+            motion = resample(motion, args.fps)
+        if args.frames:
+            motion = motion.slice(0, args.frames)
+        d = drape(
+            motion,
+            garment,
+            substeps=substeps,
+            lead_in_frames=max(1, round(defaults.lead_in_s * motion.fps)),
+            settle_frames=round(defaults.settle_s * motion.fps),
+            settle_damping=defaults.settle_damping,
+        )
+        g = d.garment
+        render = g.mesh.render
+        positions = render.positions(d.proxy_positions.astype(float))
+        stats = drape_stats(
+            positions,
+            render.faces,
+            render.positions(g.mesh.rest),
+            g.capsules,
+            d.frame_world_pos * g.unit_m,
+            d.frame_world_rot,
+        )
+        t = d.timing
+        row = {
+            "clip": name,
+            "frames": stats.frames,
+            "frames_per_second": t.frames_per_second,
+            "compile_s": t.first_frame_s,
+            "setup_s": t.setup_s,
+            "substeps": t.substeps,
+            "vertices": t.vertices,
+            "render_vertices": t.render_vertices,
+            "guard_events": d.guard_events,
+            **stats.as_dict(),
+        }
+        rows.append(row)
+        print(
+            f"{name:34s} {stats.frames:6d} {t.frames_per_second:6.1f} {t.first_frame_s:7.2f} "
+            f"{t.vertices:5d} {t.render_vertices:6d} {stats.max_strain:6.3f} "
+            f"{stats.frames_strain_ok:6.3f} {100 * stats.worst_penetrating_fraction:7.3f} "
+            f"{stats.frames_with_penetration:5d} {1000 * stats.max_depth_m:5.1f}m "
+            f"{100 * stats.max_distance_m:4.1f}c {'no' if stats.finite else 'YES'}",
+            flush=True,
+        )
+    if rows:
+        total_frames = sum(r["frames"] for r in rows)
+        worst = {
+            "strain": max(r["max_strain"] for r in rows),
+            "ok": min(r["frames_strain_ok"] for r in rows),
+            "pen": 100 * max(r["worst_penetrating_fraction"] for r in rows),
+            "far": 100 * max(r["max_distance_m"] for r in rows),
+            "fps": min(r["frames_per_second"] for r in rows),
+        }
+        print(
+            f"all: {len(rows)} clips, {total_frames} frames; worst strain {worst['strain']:.3f}, "
+            f"strain-ok frames {worst['ok']:.3f} (worst clip), "
+            f"penetrating {worst['pen']:.3f}% (worst frame), farthest {worst['far']:.1f} cm, "
+            f"finite {all(r['finite'] for r in rows)}, slowest {worst['fps']:.1f} frames/s"
+        )
+    if args.json:
+        args.json.write_text(
+            json.dumps({"garment": args.garment, "arch": arch, "rows": rows}, indent=1)
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,144 @@
+"""`simulate`: drape a garment over the body driven by a BVH; write cloth.npz (+ OBJ, PC2, body)."""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mirrorfit import __version__
+from mirrorfit.cloth.params import ARCHES
+from mirrorfit.config import to_dict
+from mirrorfit.errors import ConfigError, InputError
+from mirrorfit.io.bvh import read_bvh
+from mirrorfit.io.cloth import write_cloth, write_obj_sequence, write_pc2
+from mirrorfit.progress import Progress, no_progress
+
+
+@dataclass
+class SimulateConfig:
+    substeps: int = 10  # solver steps per frame
+    fps: float = 0.0  # frame rate to simulate and write (0: the BVH's own)
+    lead_in_s: float = 1.0  # blend from the garment's bind pose to the first frame
+    settle_s: float = 0.5  # then hold the first frame while the cloth comes to rest
+    settle_damping: float = 6.0  # 1/s, velocity damping during lead-in and settling
+    arch: str = "auto"  # auto, cpu, cuda or vulkan
+    cpu_threads: int = 0  # Taichi's CPU threads (0: its default)
+    seed: int = 0  # nothing is random; kept for the record
+
+    def validate(self) -> None:
+        if not 1 <= self.substeps <= 64:
+            raise ConfigError(f"simulate.substeps must be within 1..64, got {self.substeps}")
+        if self.fps < 0 or self.fps > 240:
+            raise ConfigError(f"simulate.fps must be within 0..240, got {self.fps}")
+        if self.lead_in_s <= 0 or self.settle_s < 0:
+            raise ConfigError("simulate.lead_in_s must be positive and settle_s not negative")
+        if self.settle_damping < 0:
+            raise ConfigError("simulate.settle_damping must not be negative")
+        if self.arch not in ARCHES:
+            raise ConfigError(f"simulate.arch: unknown {self.arch!r} (known: {', '.join(ARCHES)})")
+        if self.cpu_threads < 0:
+            raise ConfigError("simulate.cpu_threads must not be negative")
+
+
+@dataclass
+class SimulateReport:
+    out: Path
+    frames: int
+    vertices: int  # simulated proxy
+    render_vertices: int
+    substeps: int
+    arch: str
+    compile_s: float  # the first frame, where Taichi compiles its kernels
+    simulate_s: float  # every later frame
+    frames_per_second: float  # simulated frames per second, compile excluded
+    guard_events: int
+
+
+def run(
+    pose: str | Path,
+    garment: str | Path,
+    out: str | Path,
+    config: SimulateConfig | None = None,
+    export_obj: str | Path | None = None,
+    export_pc2: str | Path | None = None,
+    export_body: str | Path | None = None,
+    progress: Progress = no_progress,
+) -> SimulateReport:
+    """Simulate `garment` (tshirt, dress or a TOML file) on the motion in the BVH `pose`."""
+    from mirrorfit.cloth.backend import init_taichi
+    from mirrorfit.cloth.drape import drape
+    from mirrorfit.cloth.garments import check_skeleton, load_garment
+    from mirrorfit.skeleton.resample import resample
+
+    config = config or SimulateConfig()
+    config.validate()
+    garment_config = load_garment(garment)
+    garment_config.validate()
+    motion = read_bvh(pose)
+    if motion.n_frames < 1:
+        raise InputError(pose, "the motion has no frames")
+    try:
+        check_skeleton(garment_config, motion.skeleton)
+    except ConfigError as exc:
+        raise InputError(pose, str(exc)) from None
+    if config.fps and abs(config.fps - motion.fps) > 1e-6:
+        motion = resample(motion, config.fps)
+    arch = init_taichi(config.arch, config.cpu_threads or None)
+    fps = motion.fps
+    try:
+        result = drape(
+            motion,
+            garment_config,
+            substeps=config.substeps,
+            lead_in_frames=max(1, round(config.lead_in_s * fps)),
+            settle_frames=round(config.settle_s * fps),
+            settle_damping=config.settle_damping,
+            progress=progress,
+        )
+    except ConfigError as exc:
+        # The body's own needs (feet, hands, head) or a garment that cannot be cut.
+        raise InputError(pose, str(exc)) from None
+
+    mesh = result.garment.mesh
+    unit_m = result.garment.unit_m
+    positions = result.render_positions()
+    record = {
+        "mirrorfit_version": __version__,
+        "pose": str(pose),
+        "simulate": to_dict(config),
+        "garment": to_dict(garment_config),
+        "arch": arch,
+    }
+    extra = {
+        "proxy_faces": mesh.faces,
+        "proxy_rest_vertices": (mesh.rest / unit_m).astype(np.float32),
+        "proxy_positions": (result.proxy_positions / unit_m).astype(np.float32),
+        "world_unit_m": np.array(unit_m),
+    }
+    rest = mesh.render.positions(mesh.rest) / unit_m
+    write_cloth(
+        out, rest, mesh.render.faces, mesh.render.uvs, positions, result.frame_time, record, extra
+    )
+    if export_obj is not None:
+        write_obj_sequence(export_obj, positions, mesh.render.faces, mesh.render.uvs, "garment")
+    if export_pc2 is not None:
+        write_pc2(export_pc2, positions, result.frame_time)
+    if export_body is not None:
+        from mirrorfit.body import skin_vertices
+
+        body = result.body
+        skinned = skin_vertices(body, result.frame_world_pos, result.frame_world_rot)
+        write_obj_sequence(export_body, skinned, body.faces, None, "body")
+    t = result.timing
+    return SimulateReport(
+        out=Path(out),
+        frames=len(positions),
+        vertices=t.vertices,
+        render_vertices=t.render_vertices,
+        substeps=t.substeps,
+        arch=arch,
+        compile_s=t.first_frame_s,
+        simulate_s=t.simulate_s,
+        frames_per_second=t.frames_per_second,
+        guard_events=result.guard_events,
+    )
