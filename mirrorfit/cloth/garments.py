@@ -742,9 +742,11 @@ def build_garment(config: GarmentConfig, body) -> Garment:
         shoulder_joints = [R["chest"]] + [R[r] for r in ("shoulder_l", "shoulder_r") if r in R]
         attach.append((chosen, shoulder_joints))
     if config.waistband and pattern.skirt_top is not None:
-        row = np.abs(rest_cm[:, 1] - pattern.skirt_top) < 0.5 * config.resolution_cm * s
+        # The grid row just above the skirt, front and back.
+        node_y = pattern.y[sewn.node_of[:, 2]]
+        waist_y = node_y[~sewn.skirt].min()
         trunk = [R[r] for r in ("hips", "spine", "chest") if r in R]
-        attach.append((np.flatnonzero(row & ~sewn.skirt), trunk))
+        attach.append((np.flatnonzero(np.isclose(node_y, waist_y)), trunk))
     vertices, joints = [], []
     for verts, allowed in attach:
         verts = np.setdiff1d(verts, np.concatenate(vertices) if vertices else [])

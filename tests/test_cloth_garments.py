@@ -1,0 +1,138 @@
+"""Garments cut and fitted to the procedural body, and their config files."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mirrorfit.body import build_body
+from mirrorfit.cloth.capsules import body_distance
+from mirrorfit.cloth.garments import (
+    GarmentConfig,
+    build_garment,
+    check_skeleton,
+    load_garment,
+    preset,
+)
+from mirrorfit.config import load_config
+from mirrorfit.errors import ConfigError
+from mirrorfit.skeleton.builtin import builtin_skeleton
+from mirrorfit.skeleton.model import Skeleton
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def body():
+    return build_body(builtin_skeleton())
+
+
+@pytest.fixture(scope="module")
+def tshirt(body):
+    return build_garment(preset("tshirt"), body)
+
+
+@pytest.fixture(scope="module")
+def dress(body):
+    return build_garment(preset("dress"), body)
+
+
+def edge_face_counts(faces: np.ndarray) -> np.ndarray:
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    return np.unique(e, axis=0, return_counts=True)[1]
+
+
+def test_config_files_hold_the_built_in_garments():
+    assert load_config(GarmentConfig, ROOT / "configs/garments/tshirt.toml") == GarmentConfig()
+    assert load_config(GarmentConfig, ROOT / "configs/garments/dress.toml") == preset("dress")
+    assert load_garment(ROOT / "configs/garments/dress.toml") == preset("dress")
+
+
+def test_a_garment_file_starts_from_the_preset_of_its_kind(tmp_path):
+    path = tmp_path / "long_dress.toml"
+    path.write_text('kind = "dress"\nhem_cm = -10.0\n')
+    got = load_garment(path)
+    assert got.hem_cm == -10.0 and got.waistband and got.sleeve_length == 0.0
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("ease_cm = -1.0\n", "ease_cm"),
+        ('ease_cm = "loose"\n', "ease_cm"),
+        ("sleeve_lenght = 0.3\n", "sleeve_lenght"),
+        ("[solver]\nfriction = -0.2\n", "friction"),
+        ('kind = "toga"\n', "kind"),
+    ],
+)
+def test_a_bad_garment_field_is_named(tmp_path, text, field):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=field):
+        load_garment(path)
+
+
+def test_a_skeleton_without_arms_is_refused_by_name():
+    full = builtin_skeleton()
+    keep = [j for j, n in enumerate(full.names) if "Arm" not in n and "Hand" not in n]
+    remap = {j: k for k, j in enumerate(keep)}
+    armless = Skeleton(
+        [full.names[j] for j in keep],
+        [remap.get(int(full.parents[j]), -1) for j in keep],
+        full.offsets[keep],
+        [full.channels[j] for j in keep],
+    )
+    with pytest.raises(ConfigError, match="upper_arm_l.*upper_arm_r"):
+        check_skeleton(preset("tshirt"), armless)
+
+
+def test_tshirt_resolution_and_topology(tshirt):
+    mesh = tshirt.mesh
+    assert mesh.n_vertices >= 2000
+    assert mesh.render.n_vertices >= 5000
+    counts = edge_face_counts(mesh.faces)
+    assert counts.max() == 2  # manifold
+    # Openings: neckline, hem and two cuffs are the only borders; everything else is sewn.
+    assert (counts == 1).sum() < 0.05 * len(counts)
+    uv = mesh.render.uvs
+    assert uv.min() >= 0.0 and uv.max() <= 1.0
+
+
+def test_tshirt_fits_over_the_body_at_rest(tshirt):
+    mesh, caps = tshirt.mesh, tshirt.capsules
+    a, b = caps.world(tshirt.world_pos[None] * tshirt.unit_m, tshirt.world_rot[None])
+    gap = body_distance(mesh.rest, a[0], b[0], caps.radius_a, caps.radius_b)
+    assert gap.min() > 0.01  # outside every capsule, by more than a centimetre
+    assert np.median(gap) < 0.06  # and close to the body: a fitted shell
+    # Collar and shoulders hold it; every free vertex has a tether that is slack at rest.
+    assert len(mesh.attach_vertex) >= 20
+    d = np.linalg.norm(mesh.rest[mesh.tether_vertex] - mesh.rest[mesh.tether_anchor], axis=1)
+    assert np.all(d <= mesh.tether_length)
+    assert len(mesh.tether_vertex) == mesh.n_vertices - len(mesh.attach_vertex)
+
+
+def test_tshirt_covers_torso_and_upper_arms_only(tshirt, body):
+    rest_cm = tshirt.mesh.rest * 100 / body.unit_cm
+    pos = tshirt.world_pos
+    roles = body.roles
+    assert rest_cm[:, 1].min() < pos[roles["hips"], 1]  # past the hips
+    assert rest_cm[:, 1].max() < pos[roles["head"], 1]  # below the head
+    elbow = abs(pos[roles["forearm_l"], 0])
+    assert np.abs(rest_cm[:, 0]).max() < elbow  # short sleeves
+
+
+def test_dress_skirt_flares_from_the_waist_to_the_knees(dress, body):
+    rest_cm = dress.mesh.rest * 100 / body.unit_cm
+    pos = dress.world_pos
+    roles = body.roles
+    knee = pos[roles["shin_l"], 1]
+    assert rest_cm[:, 1].min() < knee + 10
+    hips_y = pos[roles["hips"], 1]
+    centre = pos[roles["hips"], [0, 2]]
+
+    def girth(y):
+        ring = rest_cm[np.abs(rest_cm[:, 1] - y) < 1.5][:, [0, 2]]
+        return np.linalg.norm(ring - centre, axis=1).mean()
+
+    assert girth(knee + 15) > girth(hips_y) + 5
+    assert dress.config.waistband and len(dress.mesh.attach_vertex) > 40
