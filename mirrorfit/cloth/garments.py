@@ -273,7 +273,8 @@ def _body_view(body, pos: np.ndarray, rot: np.ndarray) -> _Body:
     part = np.array([PARTS[i] for i in body.capsules.part])
     keep = np.maximum(body.capsules.radius_a, body.capsules.radius_b) * u >= 0.8
     verts = skin_vertices(body, pos[None], rot[None])[0].astype(np.float64) * u
-    dominant = body.skin_joints[np.arange(len(verts)), np.argmax(body.skin_weights, axis=1)]
+    influence = body.skin_joints[np.arange(len(verts)), np.argmax(body.skin_weights, axis=1)]
+    dominant = body.influence_joint[influence]  # twist and bend helpers map to their joints
     return _Body(
         joints=pos * u,
         rot=rot,
