@@ -3,8 +3,11 @@
 Per substep: colliders and attachment targets from the substep's interpolated pose, predict
 (gravity, damping), distance constraints (stretch, bending) by coloured Gauss-Seidel, attachments,
 long-range tethers, capsule collisions with friction, then velocities with a clamp and a NaN
-guard. No kernel adds floats atomically, so a run is the same bit for bit every time; on a CPU
-the coloured sweeps run in order in one task (same numbers as colour by colour, less overhead).
+guard. No kernel adds floats atomically, so a run is the same bit for bit every time. On a CPU
+one kernel (`_frame`) runs every substep of a frame on one thread, the same steps as @ti.func
+bodies in the same order: the loops are too small to gain from threads, and launching some 14
+kernels a substep cost more than the physics (4x slower). Elsewhere each step is its own kernel
+and the coloured sweeps run colour by colour in parallel.
 
 `ti.init` is the caller's business (mirrorfit.cloth.backend.init_taichi).
 """
@@ -184,6 +187,14 @@ class XPBDSolver:
         bend_alpha = p.bend_compliance / (h * h)
         attach_alpha = p.attach_compliance / (h * h)
         gx, gy, gz = (float(g) for g in p.gravity)
+        if self.serial:
+            limit_on = p.strain_limit > 0
+            self._frame(
+                substeps, h, gx, gy, gz, decay, stretch_alpha, bend_alpha, attach_alpha,
+                p.iterations, p.margin, p.friction, p.collision_passes, p.pinch_depth,
+                int(limit_on), p.strain_limit_passes, int(limit_on and p.recollide), p.max_speed,
+            )  # fmt: skip
+            return self.positions()
         for s in range(1, substeps + 1):
             self._place_colliders(s)
             self._predict(h, gx, gy, gz, decay)
@@ -218,13 +229,8 @@ class XPBDSolver:
     def _sweep(
         self, pairs, rest, lam, colours: list[int], alpha: float, first: int, unilateral=False
     ) -> None:
-        if colours[-1] == 0:
-            return
-        if self.serial:
-            self._solve_distance(pairs, rest, lam, 0, colours[-1], alpha, first, True, unilateral)
-            return
         for lo, hi in zip(colours[:-1], colours[1:], strict=False):
-            self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, False, unilateral)
+            self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, unilateral)
 
     @property
     def guard_count(self) -> int:
@@ -235,6 +241,10 @@ class XPBDSolver:
 
     @ti.kernel
     def _place_colliders(self, s: ti.i32):
+        self._place_colliders_f(s)
+
+    @ti.func
+    def _place_colliders_f(self, s):
         for k in range(self.n_capsules):
             j = self.cap_joint[k]
             m0, m1 = self.pose[s - 1, j], self.pose[s, j]
@@ -253,6 +263,10 @@ class XPBDSolver:
 
     @ti.kernel
     def _predict(self, h: ti.f32, gx: ti.f32, gy: ti.f32, gz: ti.f32, decay: ti.f32):
+        self._predict_f(h, gx, gy, gz, decay)
+
+    @ti.func
+    def _predict_f(self, h, gx, gy, gz, decay):
         g = ti.Vector([gx, gy, gz])
         for i in range(self.n_vertices):
             self.x_prev[i] = self.x[i]
@@ -270,10 +284,22 @@ class XPBDSolver:
         hi: ti.i32,
         alpha: ti.f32,
         first: ti.i32,
-        serial: ti.template(),
         unilateral: ti.template(),
     ):
-        ti.loop_config(serialize=serial)
+        self._solve_distance_f(pairs, rest, lam, lo, hi, alpha, first, unilateral)
+
+    @ti.func
+    def _solve_distance_f(
+        self,
+        pairs: ti.template(),
+        rest: ti.template(),
+        lam: ti.template(),
+        lo,
+        hi,
+        alpha,
+        first,
+        unilateral: ti.template(),
+    ):
         for c in range(lo, hi):
             i, j = pairs[c][0], pairs[c][1]
             wi, wj = self.inv_mass[i], self.inv_mass[j]
@@ -290,6 +316,10 @@ class XPBDSolver:
 
     @ti.kernel
     def _solve_attachments(self, alpha: ti.f32, first: ti.i32):
+        self._solve_attachments_f(alpha, first)
+
+    @ti.func
+    def _solve_attachments_f(self, alpha, first):
         for a in range(self.n_attach):
             i = self.att_vertex[a]
             w = self.inv_mass[i]
@@ -306,6 +336,10 @@ class XPBDSolver:
 
     @ti.kernel
     def _solve_tethers(self):
+        self._solve_tethers_f()
+
+    @ti.func
+    def _solve_tethers_f(self):
         for t in range(self.n_tether):
             i = self.teth_vertex[t]
             anchor = self.x[self.teth_anchor[t]]
@@ -313,6 +347,63 @@ class XPBDSolver:
             length = d.norm()
             if length > self.teth_length[t]:
                 self.x[i] = anchor + d * (self.teth_length[t] / length)
+
+    @ti.kernel
+    def _frame(
+        self,
+        substeps: ti.i32,
+        h: ti.f32,
+        gx: ti.f32,
+        gy: ti.f32,
+        gz: ti.f32,
+        decay: ti.f32,
+        stretch_alpha: ti.f32,
+        bend_alpha: ti.f32,
+        attach_alpha: ti.f32,
+        iterations: ti.i32,
+        margin: ti.f32,
+        friction: ti.f32,
+        passes: ti.i32,
+        pinch_depth: ti.f32,
+        limit_on: ti.i32,
+        limit_passes: ti.i32,
+        recollide: ti.i32,
+        max_speed: ti.f32,
+    ):
+        # The same steps in the same order as the per-step kernels, on one thread: the loops
+        # are too small to gain from threads, and one launch a frame saves ~14 a substep.
+        ti.loop_config(serialize=True)
+        for s in range(1, substeps + 1):
+            self._place_colliders_f(s)
+            self._predict_f(h, gx, gy, gz, decay)
+            for it in range(iterations):
+                first = 0
+                if it == 0:
+                    first = 1
+                self._solve_distance_f(
+                    self.stretch_pair, self.stretch_rest, self.stretch_lambda,
+                    0, self.n_stretch, stretch_alpha, first, False,
+                )  # fmt: skip
+                self._solve_distance_f(
+                    self.limit_pair, self.limit_length, self.limit_lambda,
+                    0, self.n_limit, 0.0, first, True,
+                )  # fmt: skip
+                self._solve_distance_f(
+                    self.bend_pair, self.bend_rest, self.bend_lambda,
+                    0, self.n_bend, bend_alpha, first, False,
+                )  # fmt: skip
+                self._solve_attachments_f(attach_alpha, first)
+                self._solve_tethers_f()
+            self._collide_f(margin, friction, passes, pinch_depth)
+            if limit_on:
+                for _ in range(limit_passes):
+                    self._solve_distance_f(
+                        self.stretch_pair, self.stretch_max, self.stretch_lambda,
+                        0, self.n_stretch, 0.0, 1, True,
+                    )  # fmt: skip
+                if recollide:
+                    self._collide_f(margin, 0.0, passes, pinch_depth)
+            self._finish_f(h, max_speed)
 
     @ti.func
     def _nearest_on(self, k, p, prev: ti.template()):
@@ -368,6 +459,10 @@ class XPBDSolver:
 
     @ti.kernel
     def _collide(self, margin: ti.f32, friction: ti.f32, passes: ti.i32, pinch_depth: ti.f32):
+        self._collide_f(margin, friction, passes, pinch_depth)
+
+    @ti.func
+    def _collide_f(self, margin, friction, passes, pinch_depth):
         for i in range(self.n_vertices):
             if self.inv_mass[i] > 0.0:
                 p = self.x[i]
@@ -457,6 +552,10 @@ class XPBDSolver:
 
     @ti.kernel
     def _finish(self, h: ti.f32, max_speed: ti.f32):
+        self._finish_f(h, max_speed)
+
+    @ti.func
+    def _finish_f(self, h, max_speed):
         for i in range(self.n_vertices):
             p = self.x[i]
             if not _finite3(p):
