@@ -16,7 +16,7 @@ from mirrorfit.progress import Progress, no_progress
 
 @dataclass
 class SimulateConfig:
-    substeps: int = 10  # solver steps per frame
+    substeps: int = 40  # solver steps per frame (small steps keep the cloth from stretching)
     fps: float = 0.0  # frame rate to simulate and write (0: the BVH's own)
     lead_in_s: float = 1.0  # blend from the garment's bind pose to the first frame
     settle_s: float = 0.5  # then hold the first frame while the cloth comes to rest
@@ -26,8 +26,8 @@ class SimulateConfig:
     seed: int = 0  # nothing is random; kept for the record
 
     def validate(self) -> None:
-        if not 1 <= self.substeps <= 64:
-            raise ConfigError(f"simulate.substeps must be within 1..64, got {self.substeps}")
+        if not 1 <= self.substeps <= 128:
+            raise ConfigError(f"simulate.substeps must be within 1..128, got {self.substeps}")
         if self.fps < 0 or self.fps > 240:
             raise ConfigError(f"simulate.fps must be within 0..240, got {self.fps}")
         if self.lead_in_s <= 0 or self.settle_s < 0:
