@@ -136,3 +136,22 @@ def test_dress_skirt_flares_from_the_waist_to_the_knees(dress, body):
 
     assert girth(knee + 15) > girth(hips_y) + 5
     assert dress.config.waistband and len(dress.mesh.attach_vertex) > 40
+
+
+def test_a_pinhole_left_by_sewing_is_closed_and_openings_stay_open():
+    from mirrorfit.cloth.garments import _fill_small_holes
+
+    n = 5  # 4 x 4 quads, consistently oriented; the middle-ish quad (1, 1) is missing
+    quads = [(i, j) for i in range(4) for j in range(4) if (i, j) != (1, 1)]
+    faces = []
+    for i, j in quads:
+        a, b, c, d = i * n + j, (i + 1) * n + j, (i + 1) * n + j + 1, i * n + j + 1
+        faces += [(a, b, c), (a, c, d)]
+    faces = np.array(faces, np.int32)
+    uvs = np.random.default_rng(0).random((len(faces), 3, 2))
+    filled, filled_uvs = _fill_small_holes(faces, uvs)
+    assert len(filled) == len(faces) + 2 and len(filled_uvs) == len(filled)
+    counts = edge_face_counts(filled)
+    assert (counts == 1).sum() == 16  # only the outer border (16 edges) is left open
+    directed = np.concatenate([filled[:, [0, 1]], filled[:, [1, 2]], filled[:, [2, 0]]])
+    assert len(np.unique(directed, axis=0)) == len(directed)  # the patch keeps the orientation

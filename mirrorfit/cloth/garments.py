@@ -546,8 +546,9 @@ def _sew(pattern: _Pattern) -> _Sewn:
             uv = np.stack([(width + x[-1] - px) / scale, (py - y[0]) / scale], -1)[:, ::-1]
         faces.append(tri)
         face_uvs.append(uv)
-    faces = np.concatenate(faces).astype(np.int32)
-    face_uvs = np.concatenate(face_uvs)
+    faces, face_uvs = _fill_small_holes(
+        np.concatenate(faces).astype(np.int32), np.concatenate(face_uvs)
+    )
     collar = np.unique(np.concatenate([ids[p][neck_side[p] & used[p]] for p in (0, 1)]))
     limit_paths = _grid_paths(mask, ids, LIMIT_STRIDES) + _border_paths(faces, BORDER_STRIDES)
     skirt = np.zeros(n, bool)
@@ -563,6 +564,41 @@ def _sew(pattern: _Pattern) -> _Sewn:
         skirt=skirt,
         limit_paths=limit_paths,
     )
+
+
+def _fill_small_holes(faces: np.ndarray, face_uvs: np.ndarray, max_vertices: int = 8):
+    """Close border loops of at most `max_vertices` with a fan of triangles.
+
+    Where the front and back outlines differ by a cell at a seam, sewing can leave a pinhole;
+    the fitting's border smoothing would shrink it to a point (edges of zero length). Real
+    openings (neck, cuffs, armholes, hem) are far longer.
+    """
+    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    key = np.sort(directed, axis=1)
+    _, inverse, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    border = directed[count[inverse.ravel()] == 1]
+    following: dict[int, int] = {}
+    for a, b in border.tolist():
+        following[b] = -1 if b in following else a  # -1: the border touches itself here
+    corner_uv = {}
+    for f, c in zip(faces.ravel().tolist(), face_uvs.reshape(-1, 2), strict=True):
+        corner_uv.setdefault(f, c)
+    new_faces, seen = [], set()
+    for start in sorted(following):
+        if start in seen:
+            continue
+        loop, v = [start], following[start]
+        while v not in (start, -1) and len(loop) <= max_vertices:
+            loop.append(v)
+            v = following.get(v, -1)
+        seen.update(loop)
+        if v == start and 3 <= len(loop) <= max_vertices:
+            new_faces += [(loop[0], loop[k], loop[k + 1]) for k in range(1, len(loop) - 1)]
+    if not new_faces:
+        return faces, face_uvs
+    added = np.array(new_faces, np.int32)
+    added_uvs = np.array([[corner_uv[v] for v in tri] for tri in new_faces], face_uvs.dtype)
+    return np.concatenate([faces, added]), np.concatenate([face_uvs, added_uvs])
 
 
 def _border_paths(faces: np.ndarray, strides) -> list[np.ndarray]:
