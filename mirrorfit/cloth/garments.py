@@ -73,7 +73,7 @@ class GarmentConfig:
     tether_slack: float = 0.04  # long-range tethers allow this much stretch
     collar: bool = True  # attach the neckline
     shoulders: bool = True  # attach the shoulder seams
-    shoulder_span: float = 0.6  # ... from the neck out to this fraction of the arm joints' span
+    shoulder_span: float = 0.6  # ... this fraction of the way from the neck opening to the arms
     waistband: bool = False  # attach the waist line (dress)
     pin_attachments: bool = False  # attached vertices follow their joints exactly
     arm_down_deg: float = 65.0  # the pose it is cut in: arms this far below horizontal
@@ -775,7 +775,11 @@ def build_garment(config: GarmentConfig, body) -> Garment:
         px = rest_cm[seam, 0] - view.joints[R["chest"], 0]
         arm_x = min(abs(view.joints[R["upper_arm_l"], 0]), abs(view.joints[R["upper_arm_r"], 0]))
         top = rest_cm[seam, 1] > view.joints[R["upper_arm_l"], 1] - 3.0 * s
-        chosen = seam[top & (np.abs(px) < config.shoulder_span * arm_x)]
+        # From the neck opening's edge, this fraction of the way out to the arm joints (on a
+        # narrow-shouldered skeleton the opening alone spans most of the way).
+        neck_x = config.neck_width_cm * s
+        reach = neck_x + config.shoulder_span * max(arm_x - neck_x, 0.0)
+        chosen = seam[top & (np.abs(px) <= reach + 1e-6)]
         shoulder_joints = [R["chest"]] + [R[r] for r in ("shoulder_l", "shoulder_r") if r in R]
         attach.append((chosen, shoulder_joints))
     if config.waistband and pattern.skirt_top is not None:
