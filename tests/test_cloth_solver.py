@@ -155,14 +155,17 @@ def pinching_capsules() -> Capsules:
     )
 
 
-@pytest.mark.parametrize("pin,pinch", [(True, False), (False, False), (True, True)])
-def test_kernels_match_the_numpy_reference(pin, pinch):
+@pytest.mark.parametrize(
+    "pin,pinch,relative", [(True, False, False), (False, False, True), (True, True, False)]
+)
+def test_kernels_match_the_numpy_reference(pin, pinch, relative):
     mesh, capsules = sheet(pin=pin)
     if pinch:
         capsules = pinching_capsules()
-    params = SolverParams(iterations=2, bend_compliance=1e-3, attach_compliance=1e-5)
-    sim = solver(mesh, capsules, params)
-    ref = ReferenceSolver(mesh, capsules, params)
+    params = SolverParams(iterations=2, bend_compliance=1e-3, attach_compliance=1e-5, damping=4.0)
+    joint = 0 if relative else None
+    sim = solver(mesh, capsules, params, damping_joint=joint)
+    ref = ReferenceSolver(mesh, capsules, params, damping_joint=joint)
     for f in range(12):
         pos, rot = still_track(4, (0.0, 0.03, 0.01), (0.0, 0.03 * f, 0.01 * f))
         sim.set_pose_track(pos, rot)

@@ -87,6 +87,7 @@ def drape(
         skeleton.n_joints,
         garment_config.solver,
         max_substeps=substeps,
+        damping_joint=hips,
     )
     solver.set_state(_start_state(garment, body, keys, skeleton, hips))
     setup_s = time.perf_counter() - t0

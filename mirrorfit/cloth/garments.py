@@ -433,8 +433,14 @@ def _skirt_profile(cfg, body: _Body, y_waist: float, ys: np.ndarray):
     slope = np.tan(np.radians(cfg.flare_deg))
     slope_w = max(slope, np.max((half_w[1:] + 1.0 * s - a0) / drop[1:]))
     slope_d = max(slope * b0 / max(a0, 1e-6), np.max((half_d[1:] + 1.0 * s - b0) / drop[1:]))
+    # Steep enough to clear the hips and thighs down to the crotch, then the flare's own angle:
+    # continuing the clearance slope to the knees would make a hoop skirt on wide-legged poses.
     below = np.maximum(y_waist - np.asarray(ys, float), 0.0)
-    return a0 + slope_w * below, b0 + slope_d * below
+    upper, lower_part = np.minimum(below, drop[-1]), np.maximum(below - drop[-1], 0.0)
+    return (
+        a0 + slope_w * upper + slope * lower_part,
+        b0 + slope_d * upper + slope * b0 / max(a0, 1e-6) * lower_part,
+    )
 
 
 # --------------------------------------------------------------------- the mesh

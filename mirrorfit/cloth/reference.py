@@ -15,8 +15,15 @@ from mirrorfit.cloth.params import SolverParams
 
 
 class ReferenceSolver:
-    def __init__(self, mesh: GarmentMesh, capsules: Capsules, params: SolverParams):
+    def __init__(
+        self,
+        mesh: GarmentMesh,
+        capsules: Capsules,
+        params: SolverParams,
+        damping_joint: int | None = None,
+    ):
         self.mesh, self.capsules, self.params = mesh, capsules, params
+        self.damping_joint = damping_joint
         self.x = mesh.rest.astype(np.float64).copy()
         self.v = np.zeros_like(self.x)
         self.track_pos = self.track_rot = None
@@ -44,7 +51,11 @@ class ReferenceSolver:
             )
             x_prev = self.x.copy()
             free = m.inv_mass > 0
-            self.v[free] = self.v[free] * decay + np.asarray(p.gravity) * h
+            carried = np.zeros(3)
+            if self.damping_joint is not None:
+                j = self.damping_joint
+                carried = (self.track_pos[s, j] - self.track_pos[s - 1, j]) / h
+            self.v[free] = carried + (self.v[free] - carried) * decay + np.asarray(p.gravity) * h
             self.x[free] += self.v[free] * h
             for it in range(p.iterations):
                 if it == 0:

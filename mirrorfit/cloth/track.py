@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mirrorfit.skeleton.kinematics import local_rotations, local_translations
+from mirrorfit.skeleton.kinematics import forward_kinematics, local_rotations, local_translations
 from mirrorfit.skeleton.model import Skeleton
 
 
@@ -55,6 +55,9 @@ def slerp(q0: np.ndarray, q1: np.ndarray, w) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
+INITIAL_SPEED_FRAMES = 5  # frames over which the initial ground speed is measured
+
+
 def schedule(
     skeleton: Skeleton,
     values: np.ndarray,
@@ -95,6 +98,16 @@ def schedule(
         [start_trans[None], lead_t, np.repeat(motion_trans[:1], settle, 0), motion_trans[1:]]
     )
     n_pre = lead_in + settle
+    # Before frame 0 the body glides at the motion's initial ground speed, so a clip that starts
+    # mid-run does not jerk the settled garment from rest to full speed in one frame.
+    root = int(np.flatnonzero(np.asarray(skeleton.parents) < 0)[0])
+    ahead = min(INITIAL_SPEED_FRAMES, len(values) - 1)
+    if ahead > 0:
+        hips_path = forward_kinematics(skeleton, values[: ahead + 1])[0][:, hips]
+        step = (hips_path[ahead] - hips_path[0]) / ahead
+        step[1] = 0.0  # ground speed only (world Y up): the vertical bob is no steady motion
+        trans = trans.copy()
+        trans[: n_pre + 1, root] += np.arange(-n_pre, 1)[:, None] * step
     n_seg = len(quat) - 1
     shown = np.zeros(n_seg, bool)
     shown[n_pre - 1 :] = True  # the segment ending on frame 0, and every later one

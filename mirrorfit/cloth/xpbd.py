@@ -56,6 +56,7 @@ class XPBDSolver:
         params: SolverParams,
         max_substeps: int = 32,
         serial: bool | None = None,
+        damping_joint: int | None = None,
     ):
         params.validate()
         self.params = params
@@ -64,6 +65,9 @@ class XPBDSolver:
         self.n_joints = n_joints
         self.max_substeps = max_substeps
         self.serial = _is_cpu() if serial is None else serial
+        # Damping acts on velocities relative to this joint's (a body's hips: air moving with the
+        # wearer), or on world velocities when None.
+        self.damping_joint = -1 if damping_joint is None else int(damping_joint)
         self.stretch_colours = [int(c) for c in mesh.stretch_colours]
         self.bend_colours = [int(c) for c in mesh.bend_colours]
         self.n_stretch = len(mesh.stretch)
@@ -197,7 +201,7 @@ class XPBDSolver:
             return self.positions()
         for s in range(1, substeps + 1):
             self._place_colliders(s)
-            self._predict(h, gx, gy, gz, decay)
+            self._predict(s, h, gx, gy, gz, decay)
             for it in range(p.iterations):
                 first = 1 if it == 0 else 0
                 self._sweep(
@@ -262,16 +266,20 @@ class XPBDSolver:
             self.att_target[a] = ti.Vector([m[0, 3], m[1, 3], m[2, 3]]) + rot @ self.att_offset[a]
 
     @ti.kernel
-    def _predict(self, h: ti.f32, gx: ti.f32, gy: ti.f32, gz: ti.f32, decay: ti.f32):
-        self._predict_f(h, gx, gy, gz, decay)
+    def _predict(self, s: ti.i32, h: ti.f32, gx: ti.f32, gy: ti.f32, gz: ti.f32, decay: ti.f32):
+        self._predict_f(s, h, gx, gy, gz, decay)
 
     @ti.func
-    def _predict_f(self, h, gx, gy, gz, decay):
+    def _predict_f(self, s, h, gx, gy, gz, decay):
         g = ti.Vector([gx, gy, gz])
+        carried = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(self.damping_joint >= 0):
+            m0, m1 = self.pose[s - 1, self.damping_joint], self.pose[s, self.damping_joint]
+            carried = ti.Vector([m1[0, 3] - m0[0, 3], m1[1, 3] - m0[1, 3], m1[2, 3] - m0[2, 3]]) / h
         for i in range(self.n_vertices):
             self.x_prev[i] = self.x[i]
             if self.inv_mass[i] > 0.0:
-                self.v[i] = self.v[i] * decay + g * h
+                self.v[i] = carried + (self.v[i] - carried) * decay + g * h
                 self.x[i] = self.x[i] + self.v[i] * h
 
     @ti.kernel
@@ -375,7 +383,7 @@ class XPBDSolver:
         ti.loop_config(serialize=True)
         for s in range(1, substeps + 1):
             self._place_colliders_f(s)
-            self._predict_f(h, gx, gy, gz, decay)
+            self._predict_f(s, h, gx, gy, gz, decay)
             for it in range(iterations):
                 first = 0
                 if it == 0:
