@@ -101,14 +101,7 @@ def main(argv=None) -> int:
             motion = resample(motion, args.fps)
         if args.frames:
             motion = motion.slice(0, args.frames)
-        d = drape(
-            motion,
-            garment,
-            substeps=substeps,
-            lead_in_frames=max(1, round(defaults.lead_in_s * motion.fps)),
-            settle_frames=round(defaults.settle_s * motion.fps),
-            settle_damping=defaults.settle_damping,
-        )
+        d = drape(motion, garment, **{**defaults.drape_options(motion.fps), "substeps": substeps})
         g = d.garment
         render = g.mesh.render
         positions = render.positions(d.proxy_positions.astype(float))

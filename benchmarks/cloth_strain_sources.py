@@ -41,15 +41,7 @@ def main(argv=None) -> int:
     init_taichi("cpu")
     motion = read_bvh(args.clip).slice(0, args.frames)
     config = load_garment(args.garment)
-    defaults = SimulateConfig()
-    d = drape(
-        motion,
-        config,
-        substeps=defaults.substeps,
-        lead_in_frames=max(1, round(defaults.lead_in_s * motion.fps)),
-        settle_frames=round(defaults.settle_s * motion.fps),
-        settle_damping=defaults.settle_damping,
-    )
+    d = drape(motion, config, **SimulateConfig().drape_options(motion.fps))
     mesh, capsules, unit_m = d.garment.mesh, d.garment.capsules, d.garment.unit_m
     # The garment keeps the body's capsules of at least 0.8 cm radius, in order.
     body_caps = d.body.capsules

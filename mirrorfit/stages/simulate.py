@@ -39,6 +39,15 @@ class SimulateConfig:
         if self.cpu_threads < 0:
             raise ConfigError("simulate.cpu_threads must not be negative")
 
+    def drape_options(self, fps: float) -> dict:
+        """Keyword arguments of mirrorfit.cloth.drape.drape for a motion at `fps`."""
+        return dict(
+            substeps=self.substeps,
+            lead_in_frames=max(1, round(self.lead_in_s * fps)),
+            settle_frames=round(self.settle_s * fps),
+            settle_damping=self.settle_damping,
+        )
+
 
 @dataclass
 class SimulateReport:
@@ -89,10 +98,7 @@ def run(
         result = drape(
             motion,
             garment_config,
-            substeps=config.substeps,
-            lead_in_frames=max(1, round(config.lead_in_s * fps)),
-            settle_frames=round(config.settle_s * fps),
-            settle_damping=config.settle_damping,
+            **config.drape_options(fps),
             progress=progress,
         )
     except ConfigError as exc:
