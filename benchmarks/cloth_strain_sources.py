@@ -29,11 +29,10 @@ def main(argv=None) -> int:
     parser.add_argument("--limit", type=float, default=0.10, help="strain counted as over")
     args = parser.parse_args(argv)
 
-    from mirrorfit.body import PARTS
     from mirrorfit.cloth.backend import init_taichi
     from mirrorfit.cloth.capsules import capsule_distance
     from mirrorfit.cloth.drape import drape
-    from mirrorfit.cloth.garments import load_garment
+    from mirrorfit.cloth.garments import collision_parts, load_garment
     from mirrorfit.cloth.mesh import unique_edges
     from mirrorfit.io.bvh import read_bvh
     from mirrorfit.stages.simulate import SimulateConfig
@@ -43,10 +42,7 @@ def main(argv=None) -> int:
     config = load_garment(args.garment)
     d = drape(motion, config, **SimulateConfig().drape_options(motion.fps))
     mesh, capsules, unit_m = d.garment.mesh, d.garment.capsules, d.garment.unit_m
-    # The garment keeps the body's capsules of at least 0.8 cm radius, in order.
-    body_caps = d.body.capsules
-    kept = np.maximum(body_caps.radius_a, body_caps.radius_b) * d.body.unit_cm >= 0.8
-    part = np.array([PARTS[i] for i in np.asarray(body_caps.part)[kept]])
+    part = collision_parts(d.body)
     edges = unique_edges(mesh.faces)
     rest_len = np.linalg.norm(mesh.rest[edges[:, 0]] - mesh.rest[edges[:, 1]], axis=1)
     a, b = capsules.world(d.frame_world_pos * unit_m, d.frame_world_rot)

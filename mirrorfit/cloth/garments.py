@@ -168,10 +168,26 @@ def check_skeleton(config: GarmentConfig, skeleton) -> dict[str, int]:
     return roles
 
 
-def collision_capsules(body, min_radius_cm: float = 0.8) -> Capsules:
+MIN_CAPSULE_RADIUS_CM = 0.8  # smaller capsules (fingers, toes) are no collision body
+
+
+def colliding(body) -> np.ndarray:
+    """(K,) bool: which of the body's capsules the garments collide with."""
+    c = body.capsules
+    return np.maximum(c.radius_a, c.radius_b) * body.unit_cm >= MIN_CAPSULE_RADIUS_CM
+
+
+def collision_parts(body) -> np.ndarray:
+    """Body part name of each collision capsule, in the order of collision_capsules."""
+    from mirrorfit.body import PARTS
+
+    return np.array([PARTS[i] for i in np.asarray(body.capsules.part)[colliding(body)]])
+
+
+def collision_capsules(body) -> Capsules:
     """The body's capsules in metres, without the finger- and toe-sized ones."""
     c = body.capsules
-    keep = np.maximum(c.radius_a, c.radius_b) * body.unit_cm >= min_radius_cm
+    keep = colliding(body)
     s = body.unit_cm / 100.0
     return Capsules(
         np.asarray(c.joint)[keep].astype(np.int32),
@@ -271,7 +287,7 @@ def _body_view(body, pos: np.ndarray, rot: np.ndarray) -> _Body:
     u = body.unit_cm
     a, b = body.capsules.world(pos[None], rot[None])
     part = np.array([PARTS[i] for i in body.capsules.part])
-    keep = np.maximum(body.capsules.radius_a, body.capsules.radius_b) * u >= 0.8
+    keep = colliding(body)
     verts = skin_vertices(body, pos[None], rot[None])[0].astype(np.float64) * u
     influence = body.skin_joints[np.arange(len(verts)), np.argmax(body.skin_weights, axis=1)]
     dominant = body.influence_joint[influence]  # twist and bend helpers map to their joints
