@@ -106,7 +106,6 @@ def schedule(
         hips_path = forward_kinematics(skeleton, values[: ahead + 1])[0][:, hips]
         step = (hips_path[ahead] - hips_path[0]) / ahead
         step[1] = 0.0  # ground speed only (world Y up): the vertical bob is no steady motion
-        trans = trans.copy()
         trans[: n_pre + 1, root] += np.arange(-n_pre, 1)[:, None] * step
     n_seg = len(quat) - 1
     shown = np.zeros(n_seg, bool)
