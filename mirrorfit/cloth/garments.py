@@ -71,7 +71,8 @@ class GarmentConfig:
     flare_deg: float = 14.0  # dress: skirt flare from the waist (widened to clear the hips)
     density_kg_m2: float = 0.15  # areal density (a cotton jersey)
     tether_slack: float = 0.04  # long-range tethers allow this much stretch
-    collar: bool = True  # attach the neckline
+    collar: bool = True  # attach the neckline (its back and sides)
+    collar_front: bool = False  # ... and its front (a forearm across the chest then tears at it)
     shoulders: bool = True  # attach the shoulder seams
     shoulder_span: float = 0.6  # ... this fraction of the way from the neck opening to the arms
     waistband: bool = False  # attach the waist line (dress)
@@ -212,13 +213,17 @@ def _segment_distance(points, a, b, ra, rb):
 
 
 def _push_out(points, a, b, ra, rb, gap, passes=3):
-    """Move points out of every capsule to at least `gap` from its surface."""
+    """Move points out of every capsule to at least `gap` from its surface.
+
+    `gap` is a scalar, or (N, K) per point and capsule.
+    """
     p = points.copy()
     for _ in range(passes):
         dist, _, nearest = _segment_distance(p, a, b, ra, rb)
-        k = np.argmin(dist, axis=1)
+        depth_all = np.broadcast_to(gap, dist.shape) - dist
+        k = np.argmax(depth_all, axis=1)
         rows = np.arange(len(p))
-        depth = gap - dist[rows, k]
+        depth = depth_all[rows, k]
         inside = depth > 0
         if not inside.any():
             break
@@ -743,9 +748,34 @@ def _vertex_normals(p: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
 
-def _relax(cfg, body: _Body, pattern: _Pattern, sewn: _Sewn, p: np.ndarray) -> np.ndarray:
+def _sleeve_gap(cfg, body: _Body, p: np.ndarray) -> np.ndarray:
+    """(N, K) fitting gap: `ease_cm`, widened towards the cuffs by `sleeve_ease_cm`.
+
+    Only sleeve vertices (nearer an upper arm than the torso) keep off their arm's capsules by
+    more: the ease grows from nothing at the shoulder joint to the whole extra at the cuff, so
+    a loose cuff can take a forearm bent against it without stretching.
+    """
     s = body.size
-    gap = cfg.ease_cm * s
+    gap = np.full((len(p), len(body.a)), cfg.ease_cm * s)
+    if cfg.sleeve_length <= 0:
+        return gap
+    dist, _, _ = _segment_distance(p, body.a, body.b, body.ra, body.rb)
+    torso = dist[:, body.select(TORSO_PARTS)].min(axis=1)
+    for side in "lr":
+        arm = body.select((f"upper_arm_{side}",))
+        ua = body.joints[body.roles[f"upper_arm_{side}"]]
+        fa = body.joints[body.roles[f"forearm_{side}"]]
+        axis = fa - ua
+        along = (p - ua) @ axis / max(axis @ axis, 1e-9)
+        ramp = np.clip(along / cfg.sleeve_length, 0.0, 1.0)
+        sleeve = dist[:, arm].min(axis=1) < torso
+        extra = np.where(sleeve, cfg.sleeve_ease_cm * s * ramp, 0.0)
+        gap[:, arm] += extra[:, None]
+    return gap
+
+
+def _relax(cfg, body: _Body, pattern: _Pattern, sewn: _Sewn, p: np.ndarray) -> np.ndarray:
+    gap = _sleeve_gap(cfg, body, p)
     all_mean, border_mean, on_border = _adjacency(sewn.faces, len(p))
     skirt = sewn.skirt
     cx = body.joints[body.roles["hips"], 0]
@@ -791,7 +821,11 @@ def build_garment(config: GarmentConfig, body) -> Garment:
 
     attach = []
     if config.collar:
-        attach.append((sewn.collar, [R["chest"]] + [R[r] for r in ("neck",) if r in R]))
+        collar = sewn.collar
+        if not config.collar_front:
+            forward = rest_cm[collar, 2] - view.joints[R["chest"], 2]
+            collar = collar[forward <= 0.5 * forward.max()]
+        attach.append((collar, [R["chest"]] + [R[r] for r in ("neck",) if r in R]))
     if config.shoulders:
         seam = sewn.seam_vertices
         px = rest_cm[seam, 0] - view.joints[R["chest"], 0]
