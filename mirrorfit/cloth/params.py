@@ -21,6 +21,7 @@ class SolverParams:
     strain_limit: float = 0.06  # after collisions, no edge stretches beyond this (0 = off)
     strain_limit_passes: int = 4  # sweeps of that limit per substep
     recollide: bool = True  # collide again after the strain limit
+    recollide_tolerance: float = 0.0  # m of the margin (and beyond) that second pass forgoes
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
     collision_passes: int = 2  # push-out passes (overlapping capsules need more than one)
 
@@ -32,6 +33,7 @@ class SolverParams:
             "attach_compliance",
             "friction",
             "margin",
+            "recollide_tolerance",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.{name} must not be negative, got {getattr(self, name)}")

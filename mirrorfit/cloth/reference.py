@@ -77,7 +77,10 @@ class ReferenceSolver:
                         m.stretch, m.stretch_rest * (1.0 + p.strain_limit), m.stretch_colours,
                         np.zeros(len(m.stretch)), 0.0, unilateral=True,
                     )  # fmt: skip
-                self._collide(x_prev, a, b, a_prev, b_prev, friction=0.0)
+                if p.recollide:
+                    self._collide(
+                        x_prev, a, b, a_prev, b_prev, friction=0.0, margin=p.margin - p.recollide_tolerance
+                    )
             finite = np.all(np.isfinite(self.x) & (np.abs(self.x) <= 1e4), axis=1)
             prev_ok = np.all(np.isfinite(x_prev) & (np.abs(x_prev) <= 1e4), axis=1)
             self.x[~finite] = np.where(prev_ok[:, None], x_prev, m.rest)[~finite]
@@ -130,9 +133,10 @@ class ReferenceSolver:
             over[:, None], anchor + d * scale[:, None], self.x[m.tether_vertex]
         )
 
-    def _collide(self, x_prev, a, b, a_prev, b_prev, friction=None) -> None:
+    def _collide(self, x_prev, a, b, a_prev, b_prev, friction=None, margin=None) -> None:
         p = self.params
         friction = p.friction if friction is None else friction
+        margin = p.margin if margin is None else margin
         c = self.capsules
         free = np.flatnonzero(self.mesh.inv_mass > 0)
         pos = self.x[free]
@@ -153,7 +157,7 @@ class ReferenceSolver:
             radius = c.radius_a[None] + t * (c.radius_b - c.radius_a)[None]
             offset = pos[:, None, :] - nearest
             norm_all = np.linalg.norm(offset, axis=-1)
-            dist = norm_all - radius - p.margin
+            dist = norm_all - radius - margin
             inside = dist < 0
             k = np.argmin(np.where(inside, dist, np.inf), axis=1)
             rows = np.arange(len(free))
@@ -195,10 +199,10 @@ class ReferenceSolver:
             ranked = np.sort(np.where(inside[sel], dist[sel], 0.0), axis=1)
             second = ranked[:, 1] if ranked.shape[1] > 1 else np.zeros(len(sel))
             shift = 0.5 * (second - best[sel])
-            depth = -0.5 * (best[sel] + second) - p.margin - p.pinch_depth
+            depth = -0.5 * (best[sel] + second) - margin - p.pinch_depth
             way_dot = np.einsum("nc,nc->n", way, n)
             new = pos[sel].copy()
-            new[single] = (best_c + n * (r + p.margin)[:, None])[single]
+            new[single] = (best_c + n * (r + margin)[:, None])[single]
             new[agree] = (pos[sel] + way * (-best[sel] / np.maximum(way_dot, 0.3))[:, None])[agree]
             sq = pos[sel] + n * shift[:, None]
             sq += way * (np.maximum(depth, 0.0) / np.maximum(np.abs(way_dot), 0.3))[:, None]
