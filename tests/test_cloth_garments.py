@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from mirrorfit.body import build_body
-from mirrorfit.cloth.capsules import body_distance
+from mirrorfit.cloth.capsules import body_distance, capsule_distance
 from mirrorfit.cloth.garments import (
     GarmentConfig,
     build_garment,
     check_skeleton,
+    collision_parts,
     load_garment,
     preset,
 )
@@ -117,8 +118,16 @@ def test_tshirt_covers_torso_and_upper_arms_only(tshirt, body):
     roles = body.roles
     assert rest_cm[:, 1].min() < pos[roles["hips"], 1]  # past the hips
     assert rest_cm[:, 1].max() < pos[roles["head"], 1]  # below the head
-    elbow = abs(pos[roles["forearm_l"], 0])
-    assert np.abs(rest_cm[:, 0]).max() < elbow  # short sleeves
+    # Short sleeves: the cloth nearest each upper arm ends well before the elbow.
+    caps = tshirt.capsules
+    a, b = caps.world(tshirt.world_pos[None] * tshirt.unit_m, tshirt.world_rot[None])
+    gap = capsule_distance(tshirt.mesh.rest, a[0], b[0], caps.radius_a, caps.radius_b)
+    nearest = collision_parts(body)[gap.argmin(axis=1)]
+    for side in "lr":
+        shoulder, elbow = pos[roles[f"upper_arm_{side}"]], pos[roles[f"forearm_{side}"]]
+        axis = elbow - shoulder
+        along = (rest_cm[nearest == f"upper_arm_{side}"] - shoulder) @ axis / (axis @ axis)
+        assert len(along) > 100 and along.max() < 0.6
 
 
 def test_dress_skirt_flares_from_the_waist_to_the_knees(dress, body):

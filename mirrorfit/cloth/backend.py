@@ -21,7 +21,9 @@ def init_taichi(arch: str = "auto", cpu_threads: int | None = None) -> str:
         raise ConfigError(f"unknown arch {arch!r} (known: {', '.join(ARCHES)})")
     if _started:
         return _started["arch"]
-    options = dict(default_fp=ti.f32, log_level=ti.ERROR, random_seed=0)
+    # IEEE float math: without it LLVM may fuse the same formula differently in the serial
+    # and the per-step kernels, and the two paths part by an ulp.
+    options = dict(default_fp=ti.f32, log_level=ti.ERROR, random_seed=0, fast_math=False)
     if cpu_threads:
         options["cpu_max_num_threads"] = cpu_threads
     wanted = {

@@ -63,7 +63,7 @@ class GarmentConfig:
     ease_cm: float = 3.5  # rest gap between the garment and the collision capsules
     hem_cm: float = 6.0  # tshirt: hem below the hips joint; dress: hem above the knees
     sleeve_length: float = 0.35  # fraction of the upper arm covered; 0 = sleeveless
-    sleeve_ease_cm: float = 1.0  # extra width of the sleeves
+    sleeve_ease_cm: float = 5.0  # extra width of the sleeves at the cuff
     neck_width_cm: float = 8.0  # half width of the neck opening
     neck_drop_front_cm: float = 7.0  # depth of the neckline below the neck joint, front
     neck_drop_back_cm: float = 2.5  # and back

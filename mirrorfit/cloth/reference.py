@@ -79,7 +79,13 @@ class ReferenceSolver:
                     )  # fmt: skip
                 if p.recollide:
                     self._collide(
-                        x_prev, a, b, a_prev, b_prev, friction=0.0, margin=p.margin - p.recollide_tolerance
+                        x_prev,
+                        a,
+                        b,
+                        a_prev,
+                        b_prev,
+                        friction=0.0,
+                        margin=p.margin - p.recollide_tolerance,
                     )
             finite = np.all(np.isfinite(self.x) & (np.abs(self.x) <= 1e4), axis=1)
             prev_ok = np.all(np.isfinite(x_prev) & (np.abs(x_prev) <= 1e4), axis=1)

@@ -196,7 +196,8 @@ class XPBDSolver:
             self._frame(
                 substeps, h, gx, gy, gz, decay, stretch_alpha, bend_alpha, attach_alpha,
                 p.iterations, p.margin, p.friction, p.collision_passes, p.pinch_depth,
-                int(limit_on), p.strain_limit_passes, int(limit_on and p.recollide), p.recollide_tolerance, p.max_speed,
+                int(limit_on), p.strain_limit_passes, int(limit_on and p.recollide),
+                p.margin - p.recollide_tolerance, p.max_speed,
             )  # fmt: skip
             return self.positions()
         for s in range(1, substeps + 1):
@@ -226,7 +227,9 @@ class XPBDSolver:
                         self.stretch_colours, 0.0, 1, True,
                     )  # fmt: skip
                 if p.recollide:  # the limit may not undo contacts (beyond the tolerance)
-                    self._collide(p.margin - p.recollide_tolerance, 0.0, p.collision_passes, p.pinch_depth)
+                    self._collide(
+                        p.margin - p.recollide_tolerance, 0.0, p.collision_passes, p.pinch_depth
+                    )
             self._finish(h, p.max_speed)
         return self.positions()
 
@@ -376,7 +379,7 @@ class XPBDSolver:
         limit_on: ti.i32,
         limit_passes: ti.i32,
         recollide: ti.i32,
-        recollide_tolerance: ti.f32,
+        recollide_margin: ti.f32,
         max_speed: ti.f32,
     ):
         # The same steps in the same order as the per-step kernels, on one thread: the loops
@@ -411,7 +414,7 @@ class XPBDSolver:
                         0, self.n_stretch, 0.0, 1, True,
                     )  # fmt: skip
                 if recollide:
-                    self._collide_f(margin - recollide_tolerance, 0.0, passes, pinch_depth)
+                    self._collide_f(recollide_margin, 0.0, passes, pinch_depth)
             self._finish_f(h, max_speed)
 
     @ti.func

@@ -16,7 +16,7 @@ from mirrorfit.progress import Progress, no_progress
 
 @dataclass
 class SimulateConfig:
-    substeps: int = 40  # solver steps per frame (small steps keep the cloth from stretching)
+    substeps: int = 50  # solver steps per frame (small steps keep the cloth from stretching)
     fps: float = 0.0  # frame rate to simulate and write (0: the BVH's own)
     lead_in_s: float = 1.0  # blend from the garment's bind pose to the first frame
     settle_s: float = 0.5  # then hold the first frame while the cloth comes to rest
