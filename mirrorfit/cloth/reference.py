@@ -199,11 +199,15 @@ class ReferenceSolver:
             way = np.where(
                 (sum_norm < 1e-9)[:, None], n, n_sum / np.maximum(sum_norm, 1e-9)[:, None]
             )
-            squeezed = ~single & (sum_norm < 0.7 * weights.sum(1))
+            # The deepest capsule whose way out opposes the deepest one's (two body parts).
+            facing = np.einsum("nkc,nc->nk", offset[sel], n) < -0.3 * norm_all[sel]
+            opposed = np.where(inside[sel] & facing, dist[sel], 0.0).min(axis=1)
+            squeezed = ~single & ((sum_norm < 0.7 * weights.sum(1)) | (opposed < 0))
             agree = ~single & ~squeezed
             # The second deepest capsule (for the interface between two).
             ranked = np.sort(np.where(inside[sel], dist[sel], 0.0), axis=1)
             second = ranked[:, 1] if ranked.shape[1] > 1 else np.zeros(len(sel))
+            second = np.where(opposed < 0, opposed, second)
             shift = 0.5 * (second - best[sel])
             depth = -0.5 * (best[sel] + second) - margin - p.pinch_depth
             way_dot = np.einsum("nc,nc->n", way, n)

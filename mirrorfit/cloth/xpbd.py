@@ -525,10 +525,24 @@ class XPBDSolver:
                                 n = side / side.norm()
                         p = best_c + n * (r + margin)
                     else:
+                        # The deepest capsule whose way out opposes the deepest one's: the
+                        # vertex is squeezed between two body parts (an arm against the side),
+                        # not just inside two overlapping capsules of one limb.
+                        opposed = 0.0
+                        for m in range(self.n_cand[i]):
+                            k = self.cand[i, m]
+                            c, t = self._nearest_on(k, p, False)
+                            rel_k = p - c
+                            r_k = self.cap_ra[k] + t * (self.cap_rb[k] - self.cap_ra[k])
+                            dist_k = rel_k.norm() - r_k - margin
+                            if dist_k < opposed and rel_k.dot(n) < -0.3 * rel_k.norm():
+                                opposed = dist_k
+                        if opposed < 0.0:
+                            second = opposed
                         way = n_sum / ti.max(n_sum.norm(), 1e-9)
                         if n_sum.norm() < 1e-9:
                             way = n
-                        if n_sum.norm() < 0.7 * depth_sum:
+                        if opposed < 0.0 or n_sum.norm() < 0.7 * depth_sum:
                             # Squeezed between capsules that overlap (an armpit): no way out
                             # keeps the cloth whole. Onto the interface (as deep in one as in
                             # the other), then out along the summed normals until at most
