@@ -25,6 +25,11 @@ class SolverParams:
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
     collision_passes: int = 2  # push-out passes (overlapping capsules need more than one)
 
+    @property
+    def recollide_margin(self) -> float:
+        """The margin of the collision pass after the strain limit (negative: inside)."""
+        return self.margin - self.recollide_tolerance
+
     def validate(self) -> None:
         for name in (
             "damping",

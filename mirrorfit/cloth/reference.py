@@ -79,13 +79,7 @@ class ReferenceSolver:
                     )  # fmt: skip
                 if p.recollide:
                     self._collide(
-                        x_prev,
-                        a,
-                        b,
-                        a_prev,
-                        b_prev,
-                        friction=0.0,
-                        margin=p.margin - p.recollide_tolerance,
+                        x_prev, a, b, a_prev, b_prev, friction=0.0, margin=p.recollide_margin
                     )
             finite = np.all(np.isfinite(self.x) & (np.abs(self.x) <= 1e4), axis=1)
             prev_ok = np.all(np.isfinite(x_prev) & (np.abs(x_prev) <= 1e4), axis=1)

@@ -197,7 +197,7 @@ class XPBDSolver:
                 substeps, h, gx, gy, gz, decay, stretch_alpha, bend_alpha, attach_alpha,
                 p.iterations, p.margin, p.friction, p.collision_passes, p.pinch_depth,
                 int(limit_on), p.strain_limit_passes, int(limit_on and p.recollide),
-                p.margin - p.recollide_tolerance, p.max_speed,
+                p.recollide_margin, p.max_speed,
             )  # fmt: skip
             return self.positions()
         for s in range(1, substeps + 1):
@@ -227,9 +227,7 @@ class XPBDSolver:
                         self.stretch_colours, 0.0, 1, True,
                     )  # fmt: skip
                 if p.recollide:  # the limit may not undo contacts (beyond the tolerance)
-                    self._collide(
-                        p.margin - p.recollide_tolerance, 0.0, p.collision_passes, p.pinch_depth
-                    )
+                    self._collide(p.recollide_margin, 0.0, p.collision_passes, p.pinch_depth)
             self._finish(h, p.max_speed)
         return self.positions()
 
