@@ -53,7 +53,8 @@ def test_a_garment_file_starts_from_the_preset_of_its_kind(tmp_path):
     path = tmp_path / "long_dress.toml"
     path.write_text('kind = "dress"\nhem_cm = -10.0\n')
     got = load_garment(path)
-    assert got.hem_cm == -10.0 and got.waistband and got.sleeve_length == 0.0
+    assert got.hem_cm == -10.0 and got.neck_drop_front_cm == preset("dress").neck_drop_front_cm
+    assert got.neck_drop_front_cm != GarmentConfig().neck_drop_front_cm
 
 
 @pytest.mark.parametrize(
@@ -144,7 +145,9 @@ def test_dress_skirt_flares_from_the_waist_to_the_knees(dress, body):
         return np.linalg.norm(ring - centre, axis=1).mean()
 
     assert girth(knee + 15) > girth(hips_y) + 5
-    assert dress.config.waistband and len(dress.mesh.attach_vertex) > 40
+    # It hangs from its collar and shoulders; nothing holds the skirt.
+    attached_cm = rest_cm[dress.mesh.attach_vertex]
+    assert len(attached_cm) > 20 and attached_cm[:, 1].min() > pos[roles["chest"], 1]
 
 
 def test_a_pinhole_left_by_sewing_is_closed_and_openings_stay_open():

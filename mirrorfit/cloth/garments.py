@@ -119,11 +119,9 @@ PRESETS: dict[str, dict] = {
         "kind": "dress",
         "resolution_cm": 2.0,
         "hem_cm": 4.0,
-        "sleeve_length": 0.0,
         "neck_drop_front_cm": 9.0,
         "neck_drop_back_cm": 4.0,
         "density_kg_m2": 0.12,
-        "waistband": True,
     },
 }
 
@@ -449,19 +447,23 @@ def _skirt_profile(cfg, body: _Body, y_waist: float, ys: np.ndarray):
         )
         hit = d.min(1) <= ease
         half_d[i] = np.abs(grid[hit]).max() if hit.any() else 0.0
-    drop = np.maximum(y_waist - probe_y, 1e-6)
-    a0, b0 = half_w[0], half_d[0]
+    # Each probe's clearance (plus 1 cm) flares out below it at the skirt's angle; the skirt
+    # follows the widest of those cones, so a wide hip widens the skirt only by the flare below
+    # it, not by the steep line from the waist that clears it.
     slope = np.tan(np.radians(cfg.flare_deg))
-    slope_w = max(slope, np.max((half_w[1:] + 1.0 * s - a0) / drop[1:]))
-    slope_d = max(slope * b0 / max(a0, 1e-6), np.max((half_d[1:] + 1.0 * s - b0) / drop[1:]))
-    # Steep enough to clear the hips and thighs down to the crotch, then the flare's own angle:
-    # continuing the clearance slope to the knees would make a hoop skirt on wide-legged poses.
-    below = np.maximum(y_waist - np.asarray(ys, float), 0.0)
-    upper, lower_part = np.minimum(below, drop[-1]), np.maximum(below - drop[-1], 0.0)
-    return (
-        a0 + slope_w * upper + slope * lower_part,
-        b0 + slope_d * upper + slope * b0 / max(a0, 1e-6) * lower_part,
-    )
+    slope_d = slope * half_d[0] / max(half_w[0], 1e-6)
+    need_w = np.maximum(half_w + 1.0 * s, half_w[0])
+    need_d = np.maximum(half_d + 1.0 * s, half_d[0])
+    need_w[0], need_d[0] = half_w[0], half_d[0]
+    ys = np.minimum(np.asarray(ys, float), y_waist)  # at the waist line or below
+    below = np.maximum(probe_y[None, :] - ys[:, None], 0.0)  # (n, probes) drop under each probe
+    reached = ys[:, None] <= probe_y[None, :] + 1e-9
+    # Between probes, the clearance interpolated at ys itself (probe_y descends).
+    here_w = np.interp(-ys, -probe_y, need_w, right=0.0)
+    here_d = np.interp(-ys, -probe_y, need_d, right=0.0)
+    cone_w = np.where(reached, need_w[None] + slope * below, 0.0).max(axis=1)
+    cone_d = np.where(reached, need_d[None] + slope_d * below, 0.0).max(axis=1)
+    return np.maximum(cone_w, here_w), np.maximum(cone_d, here_d)
 
 
 # --------------------------------------------------------------------- the mesh
