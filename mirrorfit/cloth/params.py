@@ -20,6 +20,7 @@ class SolverParams:
     max_speed: float = 12.0  # m/s velocity clamp
     strain_limit: float = 0.06  # after collisions, no edge stretches beyond this (0 = off)
     strain_limit_passes: int = 6  # sweeps of that limit per substep
+    strain_limit_relaxation: float = 1.8  # over-relaxation of those sweeps (1 = plain)
     recollide: bool = True  # collide again after the strain limit
     recollide_tolerance: float = 0.009  # m of the margin (and beyond) that second pass forgoes
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
@@ -46,5 +47,7 @@ class SolverParams:
             raise ConfigError(f"solver.max_speed must be positive, got {self.max_speed}")
         if not 0 <= self.strain_limit < 1 or self.strain_limit_passes < 0:
             raise ConfigError("solver.strain_limit must be in 0..1 and its passes not negative")
+        if not 0 < self.strain_limit_relaxation < 2:
+            raise ConfigError("solver.strain_limit_relaxation must be in 0..2 (exclusive)")
         if self.iterations < 1 or self.collision_passes < 1:
             raise ConfigError("solver.iterations and solver.collision_passes must be at least 1")

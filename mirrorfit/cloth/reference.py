@@ -76,6 +76,7 @@ class ReferenceSolver:
                     self._sweep(
                         m.stretch, m.stretch_rest * (1.0 + p.strain_limit), m.stretch_colours,
                         np.zeros(len(m.stretch)), 0.0, unilateral=True,
+                        relax=p.strain_limit_relaxation,
                     )  # fmt: skip
                 if p.recollide:
                     self._collide(
@@ -92,7 +93,7 @@ class ReferenceSolver:
             self.v = vel
         return self.x.copy()
 
-    def _sweep(self, pairs, rest, colours, lam, alpha, unilateral=False) -> None:
+    def _sweep(self, pairs, rest, colours, lam, alpha, unilateral=False, relax=1.0) -> None:
         w = self.mesh.inv_mass
         for lo, hi in zip(colours[:-1], colours[1:], strict=False):
             i, j = pairs[lo:hi, 0], pairs[lo:hi, 1]
@@ -101,7 +102,7 @@ class ReferenceSolver:
             ok = (w[i] + w[j] > 0) & (length > 1e-9)
             if unilateral:
                 ok &= length > rest[lo:hi]
-            dl = np.where(
+            dl = relax * np.where(
                 ok, (rest[lo:hi] - length - alpha * lam[lo:hi]) / (w[i] + w[j] + alpha), 0.0
             )
             lam[lo:hi] += dl

@@ -196,7 +196,8 @@ class XPBDSolver:
             self._frame(
                 substeps, h, gx, gy, gz, decay, stretch_alpha, bend_alpha, attach_alpha,
                 p.iterations, p.margin, p.friction, p.collision_passes, p.pinch_depth,
-                int(limit_on), p.strain_limit_passes, int(limit_on and p.recollide),
+                int(limit_on), p.strain_limit_passes, p.strain_limit_relaxation,
+                int(limit_on and p.recollide),
                 p.recollide_margin, p.max_speed,
             )  # fmt: skip
             return self.positions()
@@ -224,7 +225,7 @@ class XPBDSolver:
                 for _ in range(p.strain_limit_passes):
                     self._sweep(
                         self.stretch_pair, self.stretch_max, self.stretch_lambda,
-                        self.stretch_colours, 0.0, 1, True,
+                        self.stretch_colours, 0.0, 1, True, p.strain_limit_relaxation,
                     )  # fmt: skip
                 if p.recollide:  # the limit may not undo contacts (beyond the tolerance)
                     self._collide(p.recollide_margin, 0.0, p.collision_passes, p.pinch_depth)
@@ -232,10 +233,18 @@ class XPBDSolver:
         return self.positions()
 
     def _sweep(
-        self, pairs, rest, lam, colours: list[int], alpha: float, first: int, unilateral=False
+        self,
+        pairs,
+        rest,
+        lam,
+        colours: list[int],
+        alpha: float,
+        first: int,
+        unilateral=False,
+        relax: float = 1.0,
     ) -> None:
         for lo, hi in zip(colours[:-1], colours[1:], strict=False):
-            self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, unilateral)
+            self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, unilateral, relax)
 
     @property
     def guard_count(self) -> int:
@@ -294,8 +303,9 @@ class XPBDSolver:
         alpha: ti.f32,
         first: ti.i32,
         unilateral: ti.template(),
+        relax: ti.f32,
     ):
-        self._solve_distance_f(pairs, rest, lam, lo, hi, alpha, first, unilateral)
+        self._solve_distance_f(pairs, rest, lam, lo, hi, alpha, first, unilateral, relax)
 
     @ti.func
     def _solve_distance_f(
@@ -308,6 +318,7 @@ class XPBDSolver:
         alpha,
         first,
         unilateral: ti.template(),
+        relax,
     ):
         for c in range(lo, hi):
             i, j = pairs[c][0], pairs[c][1]
@@ -317,7 +328,7 @@ class XPBDSolver:
             length = d.norm()
             if w > 0.0 and length > 1e-9 and (not unilateral or length > rest[c]):
                 l0 = 0.0 if first else lam[c]
-                dl = (rest[c] - length - alpha * l0) / (w + alpha)
+                dl = (rest[c] - length - alpha * l0) / (w + alpha) * relax
                 lam[c] = l0 + dl
                 n = d / length
                 self.x[i] = self.x[i] + wi * dl * n
@@ -376,6 +387,7 @@ class XPBDSolver:
         pinch_depth: ti.f32,
         limit_on: ti.i32,
         limit_passes: ti.i32,
+        limit_relax: ti.f32,
         recollide: ti.i32,
         recollide_margin: ti.f32,
         max_speed: ti.f32,
@@ -392,15 +404,15 @@ class XPBDSolver:
                     first = 1
                 self._solve_distance_f(
                     self.stretch_pair, self.stretch_rest, self.stretch_lambda,
-                    0, self.n_stretch, stretch_alpha, first, False,
+                    0, self.n_stretch, stretch_alpha, first, False, 1.0,
                 )  # fmt: skip
                 self._solve_distance_f(
                     self.limit_pair, self.limit_length, self.limit_lambda,
-                    0, self.n_limit, 0.0, first, True,
+                    0, self.n_limit, 0.0, first, True, 1.0,
                 )  # fmt: skip
                 self._solve_distance_f(
                     self.bend_pair, self.bend_rest, self.bend_lambda,
-                    0, self.n_bend, bend_alpha, first, False,
+                    0, self.n_bend, bend_alpha, first, False, 1.0,
                 )  # fmt: skip
                 self._solve_attachments_f(attach_alpha, first)
                 self._solve_tethers_f()
@@ -409,7 +421,7 @@ class XPBDSolver:
                 for _ in range(limit_passes):
                     self._solve_distance_f(
                         self.stretch_pair, self.stretch_max, self.stretch_lambda,
-                        0, self.n_stretch, 0.0, 1, True,
+                        0, self.n_stretch, 0.0, 1, True, limit_relax,
                     )  # fmt: skip
                 if recollide:
                     self._collide_f(recollide_margin, 0.0, passes, pinch_depth)
