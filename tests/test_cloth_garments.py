@@ -131,12 +131,13 @@ def test_tshirt_covers_torso_and_upper_arms_only(tshirt, body):
         assert len(along) > 100 and along.max() < 0.6
 
 
-def test_dress_skirt_flares_from_the_waist_to_the_knees(dress, body):
+def test_dress_skirt_flares_from_the_waist_to_above_the_knees(dress, body):
     rest_cm = dress.mesh.rest * 100 / body.unit_cm
     pos = dress.world_pos
     roles = body.roles
     knee = pos[roles["shin_l"], 1]
-    assert rest_cm[:, 1].min() < knee + 10
+    hem = rest_cm[:, 1].min()
+    assert knee < hem < knee + 25
     hips_y = pos[roles["hips"], 1]
     centre = pos[roles["hips"], [0, 2]]
 
@@ -144,7 +145,7 @@ def test_dress_skirt_flares_from_the_waist_to_the_knees(dress, body):
         ring = rest_cm[np.abs(rest_cm[:, 1] - y) < 1.5][:, [0, 2]]
         return np.linalg.norm(ring - centre, axis=1).mean()
 
-    assert girth(knee + 15) > girth(hips_y) + 5
+    assert girth(hem + 3) > girth(hips_y) + 3
     # It hangs from its collar and shoulders; nothing holds the skirt.
     attached_cm = rest_cm[dress.mesh.attach_vertex]
     assert len(attached_cm) > 20 and attached_cm[:, 1].min() > pos[roles["chest"], 1]

@@ -118,7 +118,8 @@ PRESETS: dict[str, dict] = {
     "dress": {
         "kind": "dress",
         "resolution_cm": 2.0,
-        "hem_cm": 4.0,
+        "hem_cm": 16.0,
+        "flare_deg": 10.0,
         "neck_drop_front_cm": 9.0,
         "neck_drop_back_cm": 4.0,
         "density_kg_m2": 0.12,
