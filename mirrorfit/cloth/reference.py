@@ -218,7 +218,6 @@ class ReferenceSolver:
             keep = ~squeezed
             hit_k[sel[keep]], hit_t[sel[keep]], hit_n[sel[keep]] = ks[keep], ts[keep], n[keep]
             hit_k[sel[squeezed]] = -1
-            active[sel[squeezed]] = False
         hit = np.flatnonzero(hit_k >= 0)
         if len(hit) and friction > 0:
             k, t, n = hit_k[hit], hit_t[hit, None], hit_n[hit]

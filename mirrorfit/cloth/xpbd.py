@@ -564,7 +564,7 @@ class XPBDSolver:
                                 p = p + way * (depth / ti.max(ti.abs(way.dot(n)), 0.3))
                             pushed += shift + ti.max(depth, 0.0)
                             hit_k, hit_t, hit_n = -1, 0.0, way
-                            break
+                            continue  # again: it may still be deep in a third capsule
                         # Normals that agree (capsules of one limb): out along their sum.
                         p = p + way * (-best / ti.max(way.dot(n), 0.3))
                         n = way
