@@ -144,9 +144,12 @@ def main(argv=None) -> int:
             "far": 100 * max(r["max_distance_m"] for r in rows),
             "fps": min(r["frames_per_second"] for r in rows),
         }
+        pooled_ok = sum(r["frames"] * r["frames_strain_ok"] for r in rows) / max(total_frames, 1)
+        clips_ok = sum(r["frames_strain_ok"] >= 0.99 for r in rows)
         print(
             f"all: {len(rows)} clips, {total_frames} frames; worst strain {worst['strain']:.3f}, "
-            f"strain-ok frames {worst['ok']:.3f} (worst clip), "
+            f"strain-ok frames {pooled_ok:.4f} of all, {worst['ok']:.3f} on the worst clip, "
+            f"{clips_ok} clips at >= 0.99; "
             f"penetrating {worst['pen']:.3f}% (worst frame), farthest {worst['far']:.1f} cm, "
             f"finite {all(r['finite'] for r in rows)}, slowest {worst['fps']:.1f} frames/s"
         )
