@@ -64,6 +64,7 @@ def test_a_garment_file_starts_from_the_preset_of_its_kind(tmp_path):
         ('ease_cm = "loose"\n', "ease_cm"),
         ("sleeve_lenght = 0.3\n", "sleeve_lenght"),
         ("[solver]\nfriction = -0.2\n", "friction"),
+        ("[solver]\nstrain_limit_relaxation = 2.5\n", "strain_limit_relaxation"),
         ('kind = "toga"\n', "kind"),
     ],
 )
