@@ -436,6 +436,10 @@ class XPBDSolver:
         t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
         return a + t * axis, t
 
+    @ti.func
+    def _radius_at(self, k, t):
+        return self.cap_ra[k] + t * (self.cap_rb[k] - self.cap_ra[k])
+
     @ti.kernel
     def _gather_candidates(self, substeps: ti.i32, dt: ti.f32, margin: ti.f32):
         # How far each capsule's ends travel during the frame (substep rows 0..S).
@@ -457,7 +461,7 @@ class XPBDSolver:
                 a, b = self.cap_a0[k], self.cap_b0[k]
                 axis = b - a
                 t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
-                r = self.cap_ra[k] + t * (self.cap_rb[k] - self.cap_ra[k])
+                r = self._radius_at(k, t)
                 gap = (p - (a + t * axis)).norm() - r - self.cap_travel[k]
                 if gap < reach:
                     # Insert by gap, keeping the MAX_CANDIDATES nearest.
@@ -503,7 +507,7 @@ class XPBDSolver:
                     for m in range(self.n_cand[i]):
                         k = self.cand[i, m]
                         c, t = self._nearest_on(k, p, False)
-                        r = self.cap_ra[k] + t * (self.cap_rb[k] - self.cap_ra[k])
+                        r = self._radius_at(k, t)
                         rel = p - c
                         dist = rel.norm() - r - margin
                         if dist < 0.0:
@@ -521,16 +525,14 @@ class XPBDSolver:
                     n = rel / ti.max(rel.norm(), 1e-9)
                     if rel.norm() < 1e-9:
                         n = ti.Vector([0.0, 1.0, 0.0])
-                    r = self.cap_ra[best_k] + best_t * (self.cap_rb[best_k] - self.cap_ra[best_k])
+                    r = self._radius_at(best_k, best_t)
                     if inside == 1:
                         if pass_index == 0:
                             # Came from outside the capsule's previous place but now beyond
                             # its axis: a fast limb overtook the vertex. Back out its own side.
                             c_prev, t_prev = self._nearest_on(best_k, self.x_prev[i], True)
                             side = self.x_prev[i] - c_prev
-                            r_prev = self.cap_ra[best_k] + t_prev * (
-                                self.cap_rb[best_k] - self.cap_ra[best_k]
-                            )
+                            r_prev = self._radius_at(best_k, t_prev)
                             if side.norm() >= r_prev and side.dot(n) < 0.0:
                                 n = side / side.norm()
                         p = best_c + n * (r + margin)
@@ -543,7 +545,7 @@ class XPBDSolver:
                             k = self.cand[i, m]
                             c, t = self._nearest_on(k, p, False)
                             rel_k = p - c
-                            r_k = self.cap_ra[k] + t * (self.cap_rb[k] - self.cap_ra[k])
+                            r_k = self._radius_at(k, t)
                             dist_k = rel_k.norm() - r_k - margin
                             if dist_k < opposed and rel_k.dot(n) < -0.3 * rel_k.norm():
                                 opposed = dist_k
