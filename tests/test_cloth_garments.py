@@ -65,6 +65,7 @@ def test_a_garment_file_starts_from_the_preset_of_its_kind(tmp_path):
         ("sleeve_lenght = 0.3\n", "sleeve_lenght"),
         ("[solver]\nfriction = -0.2\n", "friction"),
         ("[solver]\nstrain_limit_relaxation = 2.5\n", "strain_limit_relaxation"),
+        ("[solver]\ncontact_yield = 1.0\n", "contact_yield"),
         ('kind = "toga"\n', "kind"),
     ],
 )
@@ -169,3 +170,19 @@ def test_a_pinhole_left_by_sewing_is_closed_and_openings_stay_open():
     assert (counts == 1).sum() == 16  # only the outer border (16 edges) is left open
     directed = np.concatenate([filled[:, [0, 1]], filled[:, [1, 2]], filled[:, [2, 0]]])
     assert len(np.unique(directed, axis=0)) == len(directed)  # the patch keeps the orientation
+
+
+def test_limbs_pressed_together_yield_but_joints_do_not(tshirt, body):
+    caps = tshirt.capsules
+    parts = collision_parts(body)
+    pairs = {tuple(sorted((str(parts[i]), str(parts[j])))) for i, j in caps.contact_pairs}
+    assert ("forearm_r", "torso") in pairs and ("thigh_l", "thigh_r") in pairs
+    assert ("forearm_l", "forearm_r") in pairs and ("forearm_l", "thigh_l") in pairs
+    # Parts that meet at a joint overlap by design: no contact between them.
+    assert not any("shoulder" in p or "neck" in p or "foot" in p for pair in pairs for p in pair)
+    assert ("thigh_l", "torso") not in pairs
+    assert caps.contact_yield == preset("tshirt").solver.contact_yield > 0
+    # Every pair is apart in the bind pose, so the garment's rest fit sees rigid capsules.
+    a, b = caps.world(body.bind_world_pos * body.unit_cm / 100, body.bind_world_rot)
+    ra, rb = caps.radii(a, b)
+    assert np.array_equal(ra, caps.radius_a) and np.array_equal(rb, caps.radius_b)

@@ -1,5 +1,7 @@
 """The XPBD kernels against the numpy reference, and the behaviour a user relies on."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -155,13 +157,42 @@ def pinching_capsules() -> Capsules:
     )
 
 
+def pressed_capsules() -> Capsules:
+    """A limb across a thicker one, 2 cm into it (an arm against the side): soft contact."""
+    return Capsules(
+        np.array([0, 0]),
+        np.array([[-0.4, 0.1, 0.0], [-0.1, 0.19, -0.3]]),
+        np.array([[0.4, 0.1, 0.0], [0.1, 0.19, 0.3]]),
+        np.array([0.07, 0.04]),
+        np.array([0.07, 0.04]),
+        contact_pairs=np.array([[0, 1]]),
+        contact_yield=0.5,
+    )
+
+
+def test_capsules_pressed_together_yield_by_their_share():
+    caps = pressed_capsules()
+    a, b = caps.world(np.zeros((1, 3)), np.eye(3)[None])
+    ra, rb = caps.radii(a, b)
+    # They now touch instead of overlapping: 9 cm between the axes, 11 cm of radii before;
+    # the thicker gives more.
+    assert np.allclose(ra, [0.07 - 0.02 * 7 / 11, 0.04 - 0.02 * 4 / 11]) and np.allclose(ra, rb)
+    assert np.isclose(ra.sum(), 0.09)
+    stiff = dataclasses.replace(caps, contact_yield=0.05)
+    ra, rb = stiff.radii(a, b)
+    assert np.allclose(ra, 0.95 * caps.radius_a)  # no more than the yield
+    rigid = dataclasses.replace(caps, contact_pairs=np.zeros((0, 2), int))
+    assert np.array_equal(rigid.radii(a, b)[0], caps.radius_a)
+
+
 @pytest.mark.parametrize(
-    "pin,pinch,relative", [(True, False, False), (False, False, True), (True, True, False)]
+    "pin,pinch,relative",
+    [(True, False, False), (False, False, True), (True, True, False), (True, "soft", False)],
 )
 def test_kernels_match_the_numpy_reference(pin, pinch, relative):
     mesh, capsules = sheet(pin=pin)
     if pinch:
-        capsules = pinching_capsules()
+        capsules = pressed_capsules() if pinch == "soft" else pinching_capsules()
     params = SolverParams(iterations=2, bend_compliance=1e-3, attach_compliance=1e-5, damping=4.0)
     joint = 0 if relative else None
     sim = solver(mesh, capsules, params, damping_joint=joint)

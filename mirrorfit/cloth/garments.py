@@ -19,7 +19,7 @@ import scipy.sparse as sp
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from mirrorfit.cloth.capsules import Capsules
+from mirrorfit.cloth.capsules import Capsules, contact_give
 from mirrorfit.cloth.mesh import GarmentMesh, build_garment_mesh
 from mirrorfit.cloth.params import SolverParams
 from mirrorfit.config import from_dict, read_toml
@@ -809,6 +809,49 @@ def _bind_to_joints(body: _Body, points_cm: np.ndarray, vertices: np.ndarray, al
     return np.where(np.isin(joint, allowed), joint, fallback)
 
 
+# Body parts whose capsules may press into those of another limb (soft contact), by limb.
+CONTACT_LIMBS = {
+    "trunk": ("torso",),
+    "arm_l": ("upper_arm_l", "forearm_l", "hand_l"),
+    "arm_r": ("upper_arm_r", "forearm_r", "hand_r"),
+    "leg_l": ("thigh_l", "shin_l"),
+    "leg_r": ("thigh_r", "shin_r"),
+}
+# The trunk and a leg meet at the hip joint: their capsules overlap there by design.
+_JOINED = {frozenset(("trunk", "leg_l")), frozenset(("trunk", "leg_r"))}
+
+
+def contact_pairs(body) -> np.ndarray:
+    """(P, 2) collision capsules of two limbs that may press together (soft contact).
+
+    Only capsules apart in the bind pose: those that overlap there (the upper arm's top in the
+    shoulder) are one body, not two parts in contact.
+    """
+    parts = collision_parts(body)
+    limb_of = {part: limb for limb, members in CONTACT_LIMBS.items() for part in members}
+    limb = np.array([limb_of.get(str(p), "") for p in parts])
+    caps = collision_capsules(body)
+    a, b = caps.world(body.bind_world_pos * body.unit_cm / 100.0, body.bind_world_rot)
+    i, j = np.triu_indices(caps.n, 1)
+    ok = (limb[i] != "") & (limb[j] != "") & (limb[i] != limb[j])
+    ok &= np.array(
+        [frozenset((x, y)) not in _JOINED for x, y in zip(limb[i], limb[j], strict=True)]
+    )
+    i, j = i[ok], j[ok]
+    (ga_i, gb_i), _ = contact_give(
+        a[i],
+        b[i],
+        a[j],
+        b[j],
+        caps.radius_a[i],
+        caps.radius_b[i],
+        caps.radius_a[j],
+        caps.radius_b[j],
+    )
+    apart = (ga_i == 0) & (gb_i == 0)
+    return np.stack([i[apart], j[apart]], axis=1).astype(np.int32)
+
+
 def build_garment(config: GarmentConfig, body) -> Garment:
     """Cut, sew and fit the garment to `body` (a mirrorfit.body.BodyModel) in its dressing pose."""
     config.validate()
@@ -872,6 +915,7 @@ def build_garment(config: GarmentConfig, body) -> Garment:
         pin_attachments=config.pin_attachments,
         limit_paths=sewn.limit_paths,
     )
-    return Garment(
-        config, mesh, collision_capsules(body), body.unit_cm / 100.0, local_rot, pose_pos, pose_rot
-    )
+    capsules = collision_capsules(body)
+    capsules.contact_pairs = contact_pairs(body)
+    capsules.contact_yield = config.solver.contact_yield
+    return Garment(config, mesh, capsules, body.unit_cm / 100.0, local_rot, pose_pos, pose_rot)

@@ -50,10 +50,9 @@ def drape_stats(
         length = np.linalg.norm(pos[:, edges[:, 0]] - pos[:, edges[:, 1]], axis=-1)
         frame_strain.append(np.nan_to_num(length / rest_len - 1.0, nan=np.inf).max(axis=1))
         a, b = capsules.world(world_pos[f0 : f0 + chunk], world_rot[f0 : f0 + chunk])
+        radius_a, radius_b = capsules.radii(a, b)  # soft contact, as the solvers pose them
         for k in range(len(pos)):
-            d = capsule_distance(
-                np.nan_to_num(pos[k]), a[k], b[k], capsules.radius_a, capsules.radius_b
-            )
+            d = capsule_distance(np.nan_to_num(pos[k]), a[k], b[k], radius_a[k], radius_b[k])
             signed = d.min(axis=1)
             frame_frac.append(float((signed < -depth_limit_m).mean()))
             frame_depth.append(float(max(-signed.min(), 0.0)))

@@ -17,6 +17,9 @@ class SolverParams:
     friction: float = 0.4  # Coulomb coefficient against the body
     margin: float = 0.006  # m kept between cloth and capsule surfaces
     pinch_depth: float = 0.004  # m a vertex squeezed between two capsules may stay inside them
+    # Capsules of two body parts pressed together yield (like flesh) by up to this fraction of
+    # their radius (0 = rigid); the garment's collision body carries it to solvers and metrics.
+    contact_yield: float = 0.5
     max_speed: float = 12.0  # m/s velocity clamp
     strain_limit: float = 0.06  # after collisions, no edge stretches beyond this (0 = off)
     strain_limit_passes: int = 6  # sweeps of that limit per substep
@@ -47,6 +50,10 @@ class SolverParams:
             raise ConfigError(f"solver.max_speed must be positive, got {self.max_speed}")
         if not 0 <= self.strain_limit < 1 or self.strain_limit_passes < 0:
             raise ConfigError("solver.strain_limit must be in 0..1 and its passes not negative")
+        if not 0 <= self.contact_yield < 1:
+            raise ConfigError(
+                f"solver.contact_yield must be in 0..1 (exclusive), got {self.contact_yield}"
+            )
         if not 0 < self.strain_limit_relaxation < 2:
             raise ConfigError("solver.strain_limit_relaxation must be in 0..2 (exclusive)")
         if self.iterations < 1 or self.collision_passes < 1:

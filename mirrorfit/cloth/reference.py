@@ -45,6 +45,7 @@ class ReferenceSolver:
         for s in range(1, substeps + 1):
             a_prev, b_prev = self.capsules.world(self.track_pos[s - 1], self.track_rot[s - 1])
             a, b = self.capsules.world(self.track_pos[s], self.track_rot[s])
+            self.radius_now = self.capsules.radii(a, b)
             rot = self.track_rot[s][m.attach_joint]
             target = self.track_pos[s][m.attach_joint] + np.einsum(
                 "aij,aj->ai", rot, m.attach_offset
@@ -138,7 +139,7 @@ class ReferenceSolver:
         p = self.params
         friction = p.friction if friction is None else friction
         margin = p.margin if margin is None else margin
-        c = self.capsules
+        ra, rb = self.radius_now  # this substep's, after soft contact
         free = np.flatnonzero(self.mesh.inv_mass > 0)
         pos = self.x[free]
         prev = x_prev[free]
@@ -155,7 +156,7 @@ class ReferenceSolver:
                 np.einsum("nkc,kc->nk", rel, axis) / np.maximum((axis**2).sum(1), 1e-12), 0, 1
             )
             nearest = a[None] + t[..., None] * axis[None]
-            radius = c.radius_a[None] + t * (c.radius_b - c.radius_a)[None]
+            radius = ra[None] + t * (rb - ra)[None]
             offset = pos[:, None, :] - nearest
             norm_all = np.linalg.norm(offset, axis=-1)
             dist = norm_all - radius - margin
@@ -186,7 +187,7 @@ class ReferenceSolver:
                     1,
                 )
                 side = prev[sel] - (a_prev[ks] + tp[:, None] * axis_prev[ks])
-                r_prev = c.radius_a[ks] + tp * (c.radius_b[ks] - c.radius_a[ks])
+                r_prev = ra[ks] + tp * (rb[ks] - ra[ks])
                 side_norm = np.linalg.norm(side, axis=1)
                 flip = single & (side_norm >= r_prev) & (np.einsum("nc,nc->n", side, n) < 0)
                 n[flip] = side[flip] / side_norm[flip, None]

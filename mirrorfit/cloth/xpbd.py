@@ -106,6 +106,23 @@ class XPBDSolver:
         self.cap_ra, self.cap_rb = scalar(k), scalar(k)
         self.cap_a, self.cap_b, self.cap_a_prev, self.cap_b_prev = vec(k), vec(k), vec(k), vec(k)
         self.cap_a0, self.cap_b0, self.cap_travel = vec(k), vec(k), scalar(k)
+        self.cap_ra_now, self.cap_rb_now = scalar(k), scalar(k)  # after soft contact
+        # Soft contact: per capsule its pair entries (CSR), the other capsule, whether it is the
+        # pair's first member (the closest points are computed in the pair's order), and whether
+        # the two can touch within the current frame.
+        pairs = np.asarray(capsules.contact_pairs, np.int64).reshape(-1, 2)
+        if capsules.contact_yield <= 0:
+            pairs = pairs[:0]
+        self.contact_keep = 1.0 - float(capsules.contact_yield)
+        member = np.concatenate([pairs[:, 0], pairs[:, 1]])
+        other = np.concatenate([pairs[:, 1], pairs[:, 0]])
+        first = np.concatenate([np.ones(len(pairs)), np.zeros(len(pairs))])
+        order = np.argsort(member, kind="stable")
+        self.n_contact = len(order)
+        self.con_start = scalar(k + 1, ti.i32)
+        self.con_other, self.con_first = scalar(len(order), ti.i32), scalar(len(order), ti.i32)
+        self.con_active = scalar(len(order), ti.i32)
+        self.con_member = scalar(len(order), ti.i32)
         self.cand = ti.field(ti.i32, (max(v, 1), MAX_CANDIDATES))
         self.cand_gap = ti.field(ti.f32, (max(v, 1), MAX_CANDIDATES))
         self.n_cand = scalar(v, ti.i32)
@@ -140,6 +157,12 @@ class XPBDSolver:
         put(self.cap_lb, capsules.local_b)
         put(self.cap_ra, capsules.radius_a)
         put(self.cap_rb, capsules.radius_b)
+        put(self.cap_ra_now, capsules.radius_a)
+        put(self.cap_rb_now, capsules.radius_b)
+        put(self.con_start, np.searchsorted(member[order], np.arange(k + 1)), np.int32)
+        put(self.con_other, other[order], np.int32)
+        put(self.con_member, member[order], np.int32)
+        put(self.con_first, first[order], np.int32)
         self._pose_buffer = np.zeros((max_substeps + 1, max(n_joints, 1), 3, 4), np.float32)
         self._pose_substeps = 0
         self.set_state(mesh.rest)
@@ -270,6 +293,8 @@ class XPBDSolver:
             self.cap_b_prev[k] = p0 + r0 @ self.cap_lb[k]
             self.cap_a[k] = p1 + r1 @ self.cap_la[k]
             self.cap_b[k] = p1 + r1 @ self.cap_lb[k]
+        for k in range(self.n_capsules):
+            self._soften(k)
         for a in range(self.n_attach):
             m = self.pose[s, self.att_joint[a]]
             rot = ti.Matrix([[m[r, c] for c in range(3)] for r in range(3)])
@@ -438,7 +463,58 @@ class XPBDSolver:
 
     @ti.func
     def _radius_at(self, k, t):
+        return self.cap_ra_now[k] + t * (self.cap_rb_now[k] - self.cap_ra_now[k])
+
+    @ti.func
+    def _base_radius_at(self, k, t):
         return self.cap_ra[k] + t * (self.cap_rb[k] - self.cap_ra[k])
+
+    @ti.func
+    def _segment_params(self, p0, p1, q0, q1):
+        # The closest points of two segments, as mirrorfit.cloth.capsules.segment_params.
+        dp, dq, r = p1 - p0, q1 - q0, p0 - q0
+        a, e = dp.dot(dp), dq.dot(dq)
+        b, c, f = dp.dot(dq), dp.dot(r), dq.dot(r)
+        a_safe, e_safe = ti.max(a, 1e-12), ti.max(e, 1e-12)
+        den = a * e - b * b
+        s = (0.5 * b - c) / a_safe  # near-parallel axes: the point facing the other's middle
+        if den > 1e-4 * a * e:
+            s = (b * f - c * e) / ti.max(den, 1e-12)
+        s = ti.math.clamp(s, 0.0, 1.0)
+        t = ti.math.clamp((b * s + f) / e_safe, 0.0, 1.0)
+        s = ti.math.clamp((b * t - c) / a_safe, 0.0, 1.0)
+        t = ti.math.clamp((b * s + f) / e_safe, 0.0, 1.0)
+        return s, t
+
+    @ti.func
+    def _soften(self, k):
+        # Soft contact (mirrorfit.cloth.capsules): capsule k yields its share of the overlap
+        # with every capsule of another body part pressing into it.
+        give_a, give_b = 0.0, 0.0
+        for e in range(self.con_start[k], self.con_start[k + 1]):
+            if self.con_active[e]:
+                i, j = k, self.con_other[e]
+                if not self.con_first[e]:
+                    i = self.con_other[e]
+                    j = k
+                s, t = self._segment_params(
+                    self.cap_a[i], self.cap_b[i], self.cap_a[j], self.cap_b[j]
+                )
+                near_i = self.cap_a[i] + s * (self.cap_b[i] - self.cap_a[i])
+                near_j = self.cap_a[j] + t * (self.cap_b[j] - self.cap_a[j])
+                r_i, r_j = self._base_radius_at(i, s), self._base_radius_at(j, t)
+                overlap = ti.max(r_i + r_j - (near_i - near_j).norm(), 0.0) / ti.max(
+                    r_i + r_j, 1e-12
+                )
+                u, r = t, r_j
+                if self.con_first[e]:
+                    u, r = s, r_i
+                share = overlap * r / ((1.0 - u) ** 2 + u**2)
+                give_a = ti.max(give_a, share * (1.0 - u))
+                give_b = ti.max(give_b, share * u)
+        keep = self.contact_keep
+        self.cap_ra_now[k] = ti.max(self.cap_ra[k] - give_a, keep * self.cap_ra[k])
+        self.cap_rb_now[k] = ti.max(self.cap_rb[k] - give_b, keep * self.cap_rb[k])
 
     @ti.kernel
     def _gather_candidates(self, substeps: ti.i32, dt: ti.f32, margin: ti.f32):
@@ -452,6 +528,19 @@ class XPBDSolver:
                 travel = ti.max(travel, ti.max((a - a0).norm(), (b - b0).norm()))
             self.cap_travel[k] = travel
             self.cap_a0[k], self.cap_b0[k] = a0, b0
+        # Contact pairs that may touch this frame (every point of a capsule moves at most its
+        # travel); the rest cannot overlap and are skipped in every substep.
+        for e in range(self.n_contact):
+            k, o = self.con_member[e], self.con_other[e]
+            s, t = self._segment_params(
+                self.cap_a0[k], self.cap_b0[k], self.cap_a0[o], self.cap_b0[o]
+            )
+            gap = (
+                self.cap_a0[k] + s * (self.cap_b0[k] - self.cap_a0[k])
+                - self.cap_a0[o] - t * (self.cap_b0[o] - self.cap_a0[o])
+            ).norm()  # fmt: skip
+            reach = ti.max(self.cap_ra[k], self.cap_rb[k]) + ti.max(self.cap_ra[o], self.cap_rb[o])
+            self.con_active[e] = int(gap - self.cap_travel[k] - self.cap_travel[o] < reach)
         # Per vertex the nearest capsules that could reach it within the frame.
         for i in range(self.n_vertices):
             p = self.x[i]
@@ -461,7 +550,7 @@ class XPBDSolver:
                 a, b = self.cap_a0[k], self.cap_b0[k]
                 axis = b - a
                 t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
-                r = self._radius_at(k, t)
+                r = self._base_radius_at(k, t)
                 gap = (p - (a + t * axis)).norm() - r - self.cap_travel[k]
                 if gap < reach:
                     # Insert by gap, keeping the MAX_CANDIDATES nearest.
