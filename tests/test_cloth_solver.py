@@ -7,6 +7,7 @@ import pytest
 
 from mirrorfit.cloth.backend import init_taichi
 from mirrorfit.cloth.capsules import Capsules, body_distance
+from mirrorfit.cloth.garments import preset
 from mirrorfit.cloth.mesh import (
     bending_pairs,
     build_garment_mesh,
@@ -228,9 +229,11 @@ def test_draped_sheet_rests_on_the_capsule_without_stretching():
     assert edge_strain(frames[-1], mesh.stretch, mesh.stretch_rest).max() < 0.1
 
 
-def test_fast_capsule_pushes_a_sleeve_instead_of_tunnelling():
+@pytest.mark.parametrize("garment", ["tshirt", "dress"])
+def test_fast_capsule_pushes_a_sleeve_instead_of_tunnelling(garment):
     mesh, capsules = tube()
-    sim = solver(mesh, capsules, SolverParams(gravity=(0.0, 0.0, 0.0)))
+    params = dataclasses.replace(preset(garment).solver, gravity=(0.0, 0.0, 0.0))
+    sim = solver(mesh, capsules, params)
     substeps, speed = 6, np.array([0.0, 0.0, 4.0])  # 4 m/s sideways, 13 cm a frame
     for f in range(10):
         pos, rot = still_track(substeps, speed * DT, speed * DT * f)

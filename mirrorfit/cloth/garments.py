@@ -123,6 +123,9 @@ PRESETS: dict[str, dict] = {
         "neck_drop_front_cm": 9.0,
         "neck_drop_back_cm": 4.0,
         "density_kg_m2": 0.12,
+        # Measured over the robustness clips: the dress keeps its strain bound with a tighter
+        # second collision pass and fewer limit sweeps than the T-shirt (a hand under its hem).
+        "solver": {"recollide_tolerance": 0.009, "strain_limit_passes": 6},
     },
 }
 

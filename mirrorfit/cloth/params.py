@@ -22,10 +22,10 @@ class SolverParams:
     contact_yield: float = 0.5
     max_speed: float = 12.0  # m/s velocity clamp
     strain_limit: float = 0.06  # after collisions, no edge stretches beyond this (0 = off)
-    strain_limit_passes: int = 6  # sweeps of that limit per substep
+    strain_limit_passes: int = 8  # sweeps of that limit per substep (at most: see xpbd)
     strain_limit_relaxation: float = 1.8  # over-relaxation of those sweeps (1 = plain)
     recollide: bool = True  # collide again after the strain limit
-    recollide_tolerance: float = 0.009  # m of the margin (and beyond) that second pass forgoes
+    recollide_tolerance: float = 0.0105  # m of the margin (and beyond) that second pass forgoes
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
     collision_passes: int = 2  # push-out passes (overlapping capsules need more than one)
 

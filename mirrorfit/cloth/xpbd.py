@@ -344,7 +344,9 @@ class XPBDSolver:
         first,
         unilateral: ti.template(),
         relax,
+        count: ti.template() = False,
     ):
+        applied = 0  # constraints projected (counted on one thread only)
         for c in range(lo, hi):
             i, j = pairs[c][0], pairs[c][1]
             wi, wj = self.inv_mass[i], self.inv_mass[j]
@@ -358,6 +360,9 @@ class XPBDSolver:
                 n = d / length
                 self.x[i] = self.x[i] + wi * dl * n
                 self.x[j] = self.x[j] - wj * dl * n
+                if ti.static(count):
+                    applied += 1
+        return applied
 
     @ti.kernel
     def _solve_attachments(self, alpha: ti.f32, first: ti.i32):
@@ -444,10 +449,14 @@ class XPBDSolver:
             self._collide_f(margin, friction, passes, pinch_depth)
             if limit_on:
                 for _ in range(limit_passes):
-                    self._solve_distance_f(
+                    # A pass that finds every edge within the limit changes nothing, nor
+                    # would the passes after it: stop there.
+                    stretched = self._solve_distance_f(
                         self.stretch_pair, self.stretch_max, self.stretch_lambda,
-                        0, self.n_stretch, 0.0, 1, True, limit_relax,
+                        0, self.n_stretch, 0.0, 1, True, limit_relax, True,
                     )  # fmt: skip
+                    if stretched == 0:
+                        break
                 if recollide:
                     self._collide_f(recollide_margin, 0.0, passes, pinch_depth)
             self._finish_f(h, max_speed)
