@@ -8,11 +8,14 @@
 Per clip: simulated frames per second (substeps included; the first frame, where Taichi
 compiles, is timed apart), substeps, vertices, the largest edge strain and the share of frames
 whose largest strain is within 10 %, penetration counts (vertices more than 5 mm inside the
-collision capsules), the farthest vertex from the capsules and NaN/Inf. Without
+collision body: the capsules after soft contact, as the solver sees them; `--rigid` adds the
+same count against rigid capsules, which overlap where limbs press together), the farthest
+vertex from the capsules and NaN/Inf. Without
 ../shared/mocap/bandai-namco-1 the built-in walk, wave and babble motions stand in.
 """
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -70,6 +73,9 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--solver", default="{}", help="solver overrides as JSON, e.g. '{\"strain_limit\": 0.05}'"
     )
+    parser.add_argument(
+        "--rigid", action="store_true", help="also count penetration of rigid capsules (pen%%rig)"
+    )
     args = parser.parse_args(argv)
 
     from mirrorfit.cloth.backend import init_taichi
@@ -93,6 +99,7 @@ def main(argv=None) -> int:
     header = (
         f"{'clip':34s} {'frames':>6s} {'fps':>6s} {'compile':>7s} {'V':>5s} {'R':>6s} "
         f"{'maxstr':>6s} {'ok10%':>6s} {'pen%max':>7s} {'penfr':>5s} {'depth':>6s} {'far':>5s} nan"
+        + (" pen%rig" if args.rigid else "")
     )
     print(f"garment {args.garment}, {substeps} substeps, arch {arch} (init {init_s:.2f} s)")
     print(header)
@@ -105,14 +112,14 @@ def main(argv=None) -> int:
         g = d.garment
         render = g.mesh.render
         positions = render.positions(d.proxy_positions.astype(float))
-        stats = drape_stats(
-            positions,
-            render.faces,
-            render.positions(g.mesh.rest),
-            g.capsules,
-            d.frame_world_pos * g.unit_m,
-            d.frame_world_rot,
-        )
+
+        pose = (d.frame_world_pos * g.unit_m, d.frame_world_rot)
+        rest = render.positions(g.mesh.rest)
+        stats = drape_stats(positions, render.faces, rest, g.capsules, *pose)
+        rigid = None
+        if args.rigid:
+            stiff = dataclasses.replace(g.capsules, contact_yield=0.0)
+            rigid = drape_stats(positions, render.faces, rest, stiff, *pose)
         t = d.timing
         row = {
             "clip": name,
@@ -126,13 +133,16 @@ def main(argv=None) -> int:
             "guard_events": d.guard_events,
             **stats.as_dict(),
         }
+        if rigid is not None:
+            row["rigid_worst_penetrating_fraction"] = rigid.worst_penetrating_fraction
         rows.append(row)
         print(
             f"{name:34s} {stats.frames:6d} {t.frames_per_second:6.1f} {t.first_frame_s:7.2f} "
             f"{t.vertices:5d} {t.render_vertices:6d} {stats.max_strain:6.3f} "
             f"{stats.frames_strain_ok:6.3f} {100 * stats.worst_penetrating_fraction:7.3f} "
             f"{stats.frames_with_penetration:5d} {1000 * stats.max_depth_m:5.1f}m "
-            f"{100 * stats.max_distance_m:4.1f}c {'no' if stats.finite else 'YES'}",
+            f"{100 * stats.max_distance_m:4.1f}c {'no' if stats.finite else 'YES'}"
+            + (f" {100 * rigid.worst_penetrating_fraction:7.3f}" if rigid is not None else ""),
             flush=True,
         )
     if rows:
