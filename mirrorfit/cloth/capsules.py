@@ -67,11 +67,11 @@ class Capsules:
             self.radius_a[i], self.radius_b[i], self.radius_a[j], self.radius_b[j],
         )  # fmt: skip
         give_a, give_b = np.zeros(shape), np.zeros(shape)
-        # A capsule in several pairs gives the most any of them asks.
+        # A capsule in several pairs gives the most any of them asks (scatter-max on the
+        # capsule axis, moved to the front).
         for member, (ga, gb) in zip((i, j), gives, strict=True):
-            for q, k in enumerate(member):
-                give_a[..., k] = np.maximum(give_a[..., k], ga[..., q])
-                give_b[..., k] = np.maximum(give_b[..., k], gb[..., q])
+            np.maximum.at(np.moveaxis(give_a, -1, 0), member, np.moveaxis(ga, -1, 0))
+            np.maximum.at(np.moveaxis(give_b, -1, 0), member, np.moveaxis(gb, -1, 0))
         keep = 1.0 - self.contact_yield
         return np.maximum(ra - give_a, keep * ra), np.maximum(rb - give_b, keep * rb)
 
