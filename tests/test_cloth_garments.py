@@ -102,6 +102,21 @@ def test_tshirt_resolution_and_topology(tshirt):
     assert uv.min() >= 0.0 and uv.max() <= 1.0
 
 
+@pytest.mark.parametrize("name", ["tshirt", "dress"])
+def test_no_proxy_edge_is_far_shorter_than_the_resolution(name, tshirt, dress):
+    # A sliver edge turns a sub-millimetre collision nudge into a tear-sized strain.
+    garment = {"tshirt": tshirt, "dress": dress}[name]
+    mesh = garment.mesh
+    edges = np.unique(
+        np.sort(np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]]]), axis=1), axis=0
+    )
+    length = np.linalg.norm(mesh.rest[edges[:, 0]] - mesh.rest[edges[:, 1]], axis=1)
+    resolution_m = garment.config.resolution_cm / 100.0
+    assert np.percentile(length, 1) >= 0.6 * resolution_m
+    assert length.min() >= 0.4 * resolution_m
+    assert edge_face_counts(mesh.faces).max() == 2  # still a manifold
+
+
 def test_tshirt_fits_over_the_body_at_rest(tshirt):
     mesh, caps = tshirt.mesh, tshirt.capsules
     a, b = caps.world(tshirt.world_pos[None] * tshirt.unit_m, tshirt.world_rot[None])

@@ -97,10 +97,10 @@ def still_track(substeps: int, shift=(0.0, 0.0, 0.0), start=(0.0, 0.0, 0.0)):
     return pos, rot
 
 
-def solver(mesh, capsules, params=None, **kw):
+def solver(mesh, capsules, params=None, n_joints=1, **kw):
     from mirrorfit.cloth.xpbd import XPBDSolver
 
-    return XPBDSolver(mesh, capsules, 1, params or SolverParams(), max_substeps=8, **kw)
+    return XPBDSolver(mesh, capsules, n_joints, params or SolverParams(), max_substeps=8, **kw)
 
 
 def run(sim, frames: int, substeps: int = 4, velocity=(0.0, 0.0, 0.0)):
@@ -243,6 +243,40 @@ def test_fast_capsule_pushes_a_sleeve_instead_of_tunnelling(garment):
         dist = body_distance(x, a, b, capsules.radius_a, capsules.radius_b)
         assert (dist < -0.005).mean() <= 0.005
     assert x[:, 2].mean() > 1.0  # carried along
+
+
+def test_a_limb_swept_in_from_afar_is_not_missed_among_nearer_capsules():
+    # The whole body runs at 3.6 m/s with the cloth; a forearm swings down onto it from 17 cm
+    # away within the frame, while more capsules than a vertex tests lie 4 cm under it.
+    n = 8
+    rest, faces, face_uvs = grid(n, n, size=0.2)
+    mesh = build_garment_mesh(rest, faces, face_uvs, [], [], np.zeros((0, 3)))
+    # The bed: nine broad capsules side by side, their tops 4 cm under the sheet.
+    dz = np.linspace(-0.01, 0.01, 9)
+    bed_a = np.stack([np.full(9, -0.3), np.full(9, 0.3 - 0.04 - 0.5), dz], 1)
+    bed_b = bed_a + (0.6, 0.0, 0.0)
+    capsules = Capsules(
+        np.array([0] * 9 + [1]),
+        np.r_[bed_a, [[-0.2, 0.0, 0.0]]],
+        np.r_[bed_b, [[0.2, 0.0, 0.0]]],
+        np.r_[np.full(9, 0.5), [0.03]],
+        np.r_[np.full(9, 0.5), [0.03]],
+    )
+    params = SolverParams(gravity=(0.0, 0.0, 0.0), damping=0.0, strain_limit=0.0)
+    sim = solver(mesh, capsules, params, n_joints=2)
+    run_velocity = np.array([3.6, 0.0, 0.0])
+    sim.set_state(mesh.rest, np.tile(run_velocity, (mesh.n_vertices, 1)))
+    substeps = 8
+    frac = np.linspace(0, 1, substeps + 1)[:, None]
+    body = frac * run_velocity * DT
+    arm = body + np.array([0.0, 0.5, 0.0]) - frac * np.array([0.0, 0.195, 0.0])
+    pos = np.stack([body, arm], 1)
+    rot = np.tile(np.eye(3), (substeps + 1, 2, 1, 1))
+    sim.set_pose_track(pos, rot)
+    x = sim.simulate(DT, substeps)
+    a, b = capsules.world(pos[-1], rot[-1])
+    dist = body_distance(x, a, b, capsules.radius_a, capsules.radius_b)
+    assert dist.min() > -0.005  # the forearm (2.5 cm past the sheet) pushed it down
 
 
 def test_friction_drags_cloth_lying_on_a_moving_limb():

@@ -48,6 +48,7 @@ TORSO_PARTS = ("torso", "shoulder_l", "shoulder_r")
 LIMIT_STRIDES = (4, 10)  # long-range stretch limits span this many grid edges
 BORDER_STRIDES = (2, 5)  # ... and this many edges along hems, cuffs and necklines
 TANGENT_RELAX, SHRINK_RELAX = 0.5, 0.25  # fitting: smoothing along and across the surface
+MIN_EDGE = 0.5  # proxy edges shorter than this fraction of the resolution are welded shut
 ARMPIT_CLOSE_CM = 3.0  # the outline's notch between arm and torso is rounded this much
 CUT_ARMPIT_WEDGE = False
 # Open cell kinds (0 = outside the outline: a seam).
@@ -803,6 +804,68 @@ def _relax(cfg, body: _Body, pattern: _Pattern, sewn: _Sewn, p: np.ndarray) -> n
     return p
 
 
+def _collapse_short_edges(p: np.ndarray, sewn: _Sewn, min_cm: float, rounds: int = 4):
+    """Weld the ends of edges shorter than `min_cm` (the fitting squeezes the armpit creases).
+
+    An edge of a fifth of the resolution turns a sub-millimetre nudge from a collision into a
+    large strain. Each collapse keeps the mesh a manifold (the two ends share exactly the
+    neighbours of the faces on the edge) and a border vertex stays put.
+    """
+    for _ in range(rounds):
+        faces = sewn.faces
+        n = len(p)
+        e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), 1)
+        edges, count = np.unique(e, axis=0, return_counts=True)
+        length = np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1)
+        short = np.flatnonzero(length < min_cm)
+        if not len(short):
+            break
+        on_border = np.zeros(n, bool)
+        on_border[edges[count == 1].ravel()] = True
+        neighbours: list[set[int]] = [set() for _ in range(n)]
+        for a, b in edges.tolist():
+            neighbours[a].add(b)
+            neighbours[b].add(a)
+        merged_into = np.arange(n)
+        touched = np.zeros(n, bool)
+        p = p.copy()
+        for k in short[np.argsort(length[short])]:
+            a, b = edges[k]
+            if touched[a] or touched[b]:
+                continue  # its neighbourhood changed this round; next round
+            border_edge = count[k] == 1
+            if on_border[a] and on_border[b] and not border_edge:
+                continue  # would pinch the border
+            if len(neighbours[a] & neighbours[b]) != (1 if border_edge else 2):
+                continue
+            if on_border[b] and not on_border[a]:
+                a, b = b, a
+            p[a] = p[a] if on_border[a] and not border_edge else 0.5 * (p[a] + p[b])
+            merged_into[b] = a
+            touched[list(neighbours[a] | neighbours[b] | {a, b})] = True
+        if not touched.any():
+            break
+        faces = merged_into[faces]
+        whole = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
+        whole &= faces[:, 0] != faces[:, 2]
+        kept = np.flatnonzero(merged_into == np.arange(n))
+        new_id = -np.ones(n, np.int64)
+        new_id[kept] = np.arange(len(kept))
+        renumber = new_id[merged_into]
+        sewn = _Sewn(
+            rest=sewn.rest[kept],
+            faces=renumber[faces[whole]].astype(np.int32),
+            face_uvs=sewn.face_uvs[whole],
+            node_of=sewn.node_of[kept],
+            collar=np.unique(renumber[sewn.collar]),
+            seam_vertices=np.unique(renumber[sewn.seam_vertices]),
+            skirt=sewn.skirt[kept],
+            limit_paths=[renumber[path] for path in sewn.limit_paths],
+        )
+        p = p[kept]
+    return p, sewn
+
+
 def _bind_to_joints(body: _Body, points_cm: np.ndarray, vertices: np.ndarray, allowed: list[int]):
     """Joint per vertex (the dominant one of the nearest skin vertex, among `allowed`)."""
     tree = cKDTree(body.skin_vertices)
@@ -867,6 +930,7 @@ def build_garment(config: GarmentConfig, body) -> Garment:
     rest_cm = _relax(config, view, pattern, sewn, rough)
     R = view.roles
     s = view.size
+    rest_cm, sewn = _collapse_short_edges(rest_cm, sewn, MIN_EDGE * config.resolution_cm * s)
 
     attach = []
     if config.collar:

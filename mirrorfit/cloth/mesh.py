@@ -146,6 +146,7 @@ def long_range_limits(rest: np.ndarray, paths: list[np.ndarray]) -> tuple[np.nda
     pairs, lengths = [np.zeros((0, 2), np.int32)], [np.zeros(0)]
     for path in paths:
         path = np.asarray(path, np.int64)
+        path = path[path[:, 0] != path[:, -1]] if path.size else path  # ends welded together
         if path.size == 0:
             continue
         seg = np.linalg.norm(rest[path[:, 1:]] - rest[path[:, :-1]], axis=-1).sum(axis=1)

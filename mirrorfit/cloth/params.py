@@ -19,7 +19,7 @@ class SolverParams:
     pinch_depth: float = 0.004  # m a vertex squeezed between two capsules may stay inside them
     # Capsules of two body parts pressed together yield (like flesh) by up to this fraction of
     # their radius (0 = rigid); the garment's collision body carries it to solvers and metrics.
-    contact_yield: float = 0.5
+    contact_yield: float = 0.75
     max_speed: float = 12.0  # m/s velocity clamp
     strain_limit: float = 0.06  # after collisions, no edge stretches beyond this (0 = off)
     strain_limit_passes: int = 8  # sweeps of that limit per substep (at most: see xpbd)

@@ -22,6 +22,7 @@ from mirrorfit.cloth.mesh import GarmentMesh
 from mirrorfit.cloth.params import SolverParams
 
 MAX_CANDIDATES = 8  # capsules tested per vertex and substep (the nearest, gathered per frame)
+GATHER_SAMPLES = 4  # the frame's capsule paths are sampled at this many intervals for the gather
 _MAX_COORD = 1e4  # metres: beyond this a vertex is treated like a NaN
 
 
@@ -106,6 +107,13 @@ class XPBDSolver:
         self.cap_ra, self.cap_rb = scalar(k), scalar(k)
         self.cap_a, self.cap_b, self.cap_a_prev, self.cap_b_prev = vec(k), vec(k), vec(k), vec(k)
         self.cap_a0, self.cap_b0, self.cap_travel = vec(k), vec(k), scalar(k)
+        # The capsule at GATHER_SAMPLES + 1 instants of the frame, and how far it strays from
+        # the nearest of them in between.
+        self.cap_sa = ti.Vector.field(3, ti.f32, (k, GATHER_SAMPLES + 1))
+        self.cap_sb = ti.Vector.field(3, ti.f32, (k, GATHER_SAMPLES + 1))
+        self.cap_stray = scalar(k)
+        # Its ends' displacement over the frame, and how far they stray from moving uniformly.
+        self.cap_move_a, self.cap_move_b, self.cap_wobble = vec(k), vec(k), scalar(k)
         self.cap_ra_now, self.cap_rb_now = scalar(k), scalar(k)  # after soft contact
         # Soft contact: per capsule its pair entries (CSR), the other capsule, whether it is the
         # pair's first member (the closest points are computed in the pair's order), and whether
@@ -550,17 +558,62 @@ class XPBDSolver:
             ).norm()  # fmt: skip
             reach = ti.max(self.cap_ra[k], self.cap_rb[k]) + ti.max(self.cap_ra[o], self.cap_rb[o])
             self.con_active[e] = int(gap - self.cap_travel[k] - self.cap_travel[o] < reach)
-        # Per vertex the nearest capsules that could reach it within the frame.
+        # Where the capsule is at the sample instants, and how far from the nearest sample it
+        # strays at any substep (every point of a moved segment moves at most as its ends do).
+        for k in range(self.n_capsules):
+            j = self.cap_joint[k]
+            stray = 0.0
+            for q in range(GATHER_SAMPLES + 1):
+                self.cap_sa[k, q], self.cap_sb[k, q] = self._capsule_at(
+                    q * substeps // GATHER_SAMPLES, j, k
+                )
+            for s in range(substeps + 1):
+                q = (s * GATHER_SAMPLES * 2 + substeps) // (2 * substeps)
+                a, b = self._capsule_at(s, j, k)
+                stray = ti.max(
+                    stray, ti.max((a - self.cap_sa[k, q]).norm(), (b - self.cap_sb[k, q]).norm())
+                )
+            self.cap_stray[k] = stray
+            a0, b0 = self.cap_sa[k, 0], self.cap_sb[k, 0]
+            move_a = self.cap_sa[k, GATHER_SAMPLES] - a0
+            move_b = self.cap_sb[k, GATHER_SAMPLES] - b0
+            wobble = 0.0
+            for s in range(substeps + 1):
+                a, b = self._capsule_at(s, j, k)
+                f = s / substeps
+                wobble = ti.max(
+                    wobble, ti.max((a - a0 - f * move_a).norm(), (b - b0 - f * move_b).norm())
+                )
+            self.cap_move_a[k], self.cap_move_b[k], self.cap_wobble[k] = move_a, move_b, wobble
+        # Per vertex the capsules that come nearest it within the frame: a limb that sweeps
+        # across the cloth (an arm swung back past the hip) may start far from it. The vertex
+        # is taken along its velocity.
         for i in range(self.n_vertices):
-            p = self.x[i]
-            reach = margin + 0.02 + (self.v[i].norm() + 1.0) * dt
+            reach = margin + 0.02 + (self.v[i].norm() / (2 * GATHER_SAMPLES) + 1.0) * dt
             count = 0
             for k in range(self.n_capsules):
+                # Out of reach however it moves relative to the vertex? (A body running with
+                # its cloth moves far in the world but little relative to it.)
                 a, b = self.cap_a0[k], self.cap_b0[k]
                 axis = b - a
+                p = self.x[i]
                 t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
-                r = self._base_radius_at(k, t)
-                gap = (p - (a + t * axis)).norm() - r - self.cap_travel[k]
+                gap = (p - (a + t * axis)).norm() - self._base_radius_at(k, t)
+                own = self.v[i] * dt
+                gap -= self.cap_wobble[k] + ti.max(
+                    (self.cap_move_a[k] - own).norm(), (self.cap_move_b[k] - own).norm()
+                )
+                if gap < reach:
+                    gap = 1e9
+                    for q in range(GATHER_SAMPLES + 1):
+                        p = self.x[i] + self.v[i] * (dt * q / GATHER_SAMPLES)
+                        a, b = self.cap_sa[k, q], self.cap_sb[k, q]
+                        axis = b - a
+                        t = ti.math.clamp(
+                            (p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0
+                        )
+                        gap = ti.min(gap, (p - (a + t * axis)).norm() - self._base_radius_at(k, t))
+                    gap -= self.cap_stray[k]
                 if gap < reach:
                     # Insert by gap, keeping the MAX_CANDIDATES nearest.
                     slot = ti.min(count, MAX_CANDIDATES - 1)
