@@ -66,6 +66,7 @@ def test_a_garment_file_starts_from_the_preset_of_its_kind(tmp_path):
         ("[solver]\nfriction = -0.2\n", "friction"),
         ("[solver]\nstrain_limit_relaxation = 2.5\n", "strain_limit_relaxation"),
         ("[solver]\ncontact_yield = 1.0\n", "contact_yield"),
+        ("[solver]\nstrain_limit_contact_weight = 0.0\n", "strain_limit_contact_weight"),
         ('kind = "toga"\n', "kind"),
     ],
 )

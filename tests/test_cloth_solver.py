@@ -187,14 +187,26 @@ def test_capsules_pressed_together_yield_by_their_share():
 
 
 @pytest.mark.parametrize(
-    "pin,pinch,relative",
-    [(True, False, False), (False, False, True), (True, True, False), (True, "soft", False)],
+    "pin,pinch,relative,contact_weight",
+    [
+        (True, False, False, 1.0),
+        (False, False, True, 1.0),
+        (True, True, False, 1.0),
+        (True, "soft", False, 1.0),
+        (False, False, False, 0.25),
+    ],
 )
-def test_kernels_match_the_numpy_reference(pin, pinch, relative):
+def test_kernels_match_the_numpy_reference(pin, pinch, relative, contact_weight):
     mesh, capsules = sheet(pin=pin)
     if pinch:
         capsules = pressed_capsules() if pinch == "soft" else pinching_capsules()
-    params = SolverParams(iterations=2, bend_compliance=1e-3, attach_compliance=1e-5, damping=4.0)
+    params = SolverParams(
+        iterations=2,
+        bend_compliance=1e-3,
+        attach_compliance=1e-5,
+        damping=4.0,
+        strain_limit_contact_weight=contact_weight,
+    )
     joint = 0 if relative else None
     sim = solver(mesh, capsules, params, damping_joint=joint)
     ref = ReferenceSolver(mesh, capsules, params, damping_joint=joint)
@@ -207,10 +219,12 @@ def test_kernels_match_the_numpy_reference(pin, pinch, relative):
     assert np.abs(got - want).max() < 1e-4
 
 
-def test_colour_parallel_sweeps_equal_the_in_order_sweep_bit_for_bit():
+@pytest.mark.parametrize("contact_weight", [1.0, 0.25])
+def test_colour_parallel_sweeps_equal_the_in_order_sweep_bit_for_bit(contact_weight):
     mesh, capsules = sheet(12)
-    a = run(solver(mesh, capsules, serial=True), 10)
-    b = run(solver(mesh, capsules, serial=False), 10)
+    params = SolverParams(strain_limit_contact_weight=contact_weight)
+    a = run(solver(mesh, capsules, params, serial=True), 10)
+    b = run(solver(mesh, capsules, params, serial=False), 10)
     assert np.array_equal(a, b)
 
 

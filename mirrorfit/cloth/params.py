@@ -24,6 +24,9 @@ class SolverParams:
     strain_limit: float = 0.06  # after collisions, no edge stretches beyond this (0 = off)
     strain_limit_passes: int = 8  # sweeps of that limit per substep (at most: see xpbd)
     strain_limit_relaxation: float = 1.8  # over-relaxation of those sweeps (1 = plain)
+    # In those sweeps a vertex the collisions just placed moves this much as easily as a free
+    # one (1 = alike): the limit draws the free cloth after it instead of back into the body.
+    strain_limit_contact_weight: float = 1.0
     recollide: bool = True  # collide again after the strain limit
     recollide_tolerance: float = 0.0105  # m of the margin (and beyond) that second pass forgoes
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
@@ -53,6 +56,11 @@ class SolverParams:
         if not 0 <= self.contact_yield < 1:
             raise ConfigError(
                 f"solver.contact_yield must be in 0..1 (exclusive), got {self.contact_yield}"
+            )
+        if not 0 < self.strain_limit_contact_weight <= 1:
+            raise ConfigError(
+                "solver.strain_limit_contact_weight must be in 0..1 (0 excluded), "
+                f"got {self.strain_limit_contact_weight}"
             )
         if not 0 < self.strain_limit_relaxation < 2:
             raise ConfigError("solver.strain_limit_relaxation must be in 0..2 (exclusive)")

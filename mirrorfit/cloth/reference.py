@@ -71,13 +71,14 @@ class ReferenceSolver:
                 self._sweep(m.bend, m.bend_rest, m.bend_colours, lam_b, p.bend_compliance / h**2)
                 self._attach(target, lam_a, p.attach_compliance / h**2)
                 self._tethers()
-            self._collide(x_prev, a, b, a_prev, b_prev)
+            placed = self._collide(x_prev, a, b, a_prev, b_prev)
             if p.strain_limit > 0:
+                limit_w = m.inv_mass * np.where(placed, p.strain_limit_contact_weight, 1.0)
                 for _ in range(p.strain_limit_passes):
                     self._sweep(
                         m.stretch, m.stretch_rest * (1.0 + p.strain_limit), m.stretch_colours,
                         np.zeros(len(m.stretch)), 0.0, unilateral=True,
-                        relax=p.strain_limit_relaxation,
+                        relax=p.strain_limit_relaxation, weights=limit_w,
                     )  # fmt: skip
                 if p.recollide:
                     self._collide(
@@ -94,8 +95,10 @@ class ReferenceSolver:
             self.v = vel
         return self.x.copy()
 
-    def _sweep(self, pairs, rest, colours, lam, alpha, unilateral=False, relax=1.0) -> None:
-        w = self.mesh.inv_mass
+    def _sweep(
+        self, pairs, rest, colours, lam, alpha, unilateral=False, relax=1.0, weights=None
+    ) -> None:
+        w = self.mesh.inv_mass if weights is None else weights
         for lo, hi in zip(colours[:-1], colours[1:], strict=False):
             i, j = pairs[lo:hi, 0], pairs[lo:hi, 1]
             d = self.x[i] - self.x[j]
@@ -135,7 +138,8 @@ class ReferenceSolver:
             over[:, None], anchor + d * scale[:, None], self.x[m.tether_vertex]
         )
 
-    def _collide(self, x_prev, a, b, a_prev, b_prev, friction=None, margin=None) -> None:
+    def _collide(self, x_prev, a, b, a_prev, b_prev, friction=None, margin=None) -> np.ndarray:
+        """Push the free vertices out; return which ones it moved (V,) bool."""
         p = self.params
         friction = p.friction if friction is None else friction
         margin = p.margin if margin is None else margin
@@ -231,3 +235,6 @@ class ReferenceSolver:
             scale[slide <= 1e-12] = 0.0
             pos[hit] -= tangent * scale[:, None]
         self.x[free] = pos
+        placed = np.zeros(len(self.x), bool)
+        placed[free] = pushed > 0
+        return placed

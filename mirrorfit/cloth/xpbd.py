@@ -86,6 +86,7 @@ class XPBDSolver:
         v = self.n_vertices
         self.x, self.x_prev, self.v, self.rest = vec(v), vec(v), vec(v), vec(v)
         self.inv_mass = scalar(v)
+        self.limit_w = scalar(v)  # inverse mass in the strain-limit sweeps (less in contact)
         self.stretch_pair = ti.Vector.field(2, ti.i32, max(self.n_stretch, 1))
         self.stretch_rest, self.stretch_lambda = scalar(self.n_stretch), scalar(self.n_stretch)
         self.stretch_max = scalar(self.n_stretch)  # strain limit: rest * (1 + limit)
@@ -146,6 +147,7 @@ class XPBDSolver:
                 field.from_numpy(full)
 
         put(self.inv_mass, mesh.inv_mass)
+        put(self.limit_w, mesh.inv_mass)
         put(self.rest, mesh.rest)
         put(self.stretch_pair, mesh.stretch, np.int32)
         put(self.stretch_rest, mesh.stretch_rest)
@@ -228,7 +230,7 @@ class XPBDSolver:
                 substeps, h, gx, gy, gz, decay, stretch_alpha, bend_alpha, attach_alpha,
                 p.iterations, p.margin, p.friction, p.collision_passes, p.pinch_depth,
                 int(limit_on), p.strain_limit_passes, p.strain_limit_relaxation,
-                int(limit_on and p.recollide),
+                p.strain_limit_contact_weight, int(limit_on and p.recollide),
                 p.recollide_margin, p.max_speed,
             )  # fmt: skip
             return self.positions()
@@ -239,27 +241,33 @@ class XPBDSolver:
                 first = 1 if it == 0 else 0
                 self._sweep(
                     self.stretch_pair, self.stretch_rest, self.stretch_lambda,
-                    self.stretch_colours, stretch_alpha, first,
+                    self.stretch_colours, stretch_alpha, first, self.inv_mass,
                 )  # fmt: skip
                 self._sweep(
                     self.limit_pair, self.limit_length, self.limit_lambda,
-                    self.limit_colours, 0.0, first, True,
+                    self.limit_colours, 0.0, first, self.inv_mass, True,
                 )  # fmt: skip
                 self._sweep(
                     self.bend_pair, self.bend_rest, self.bend_lambda,
-                    self.bend_colours, bend_alpha, first,
+                    self.bend_colours, bend_alpha, first, self.inv_mass,
                 )  # fmt: skip
                 self._solve_attachments(attach_alpha, first)
                 self._solve_tethers()
-            self._collide(p.margin, p.friction, p.collision_passes, p.pinch_depth)
+            self._collide(
+                p.margin, p.friction, p.collision_passes, p.pinch_depth,
+                p.strain_limit_contact_weight, True,
+            )  # fmt: skip
             if p.strain_limit > 0:
                 for _ in range(p.strain_limit_passes):
                     self._sweep(
                         self.stretch_pair, self.stretch_max, self.stretch_lambda,
-                        self.stretch_colours, 0.0, 1, True, p.strain_limit_relaxation,
+                        self.stretch_colours, 0.0, 1, self.limit_w, True,
+                        p.strain_limit_relaxation,
                     )  # fmt: skip
                 if p.recollide:  # the limit may not undo contacts (beyond the tolerance)
-                    self._collide(p.recollide_margin, 0.0, p.collision_passes, p.pinch_depth)
+                    self._collide(
+                        p.recollide_margin, 0.0, p.collision_passes, p.pinch_depth, 1.0, False
+                    )
             self._finish(h, p.max_speed)
         return self.positions()
 
@@ -271,11 +279,12 @@ class XPBDSolver:
         colours: list[int],
         alpha: float,
         first: int,
+        weights,
         unilateral=False,
         relax: float = 1.0,
     ) -> None:
         for lo, hi in zip(colours[:-1], colours[1:], strict=False):
-            self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, unilateral, relax)
+            self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, weights, unilateral, relax)
 
     @property
     def guard_count(self) -> int:
@@ -335,10 +344,11 @@ class XPBDSolver:
         hi: ti.i32,
         alpha: ti.f32,
         first: ti.i32,
+        weights: ti.template(),
         unilateral: ti.template(),
         relax: ti.f32,
     ):
-        self._solve_distance_f(pairs, rest, lam, lo, hi, alpha, first, unilateral, relax)
+        self._solve_distance_f(pairs, rest, lam, lo, hi, alpha, first, weights, unilateral, relax)
 
     @ti.func
     def _solve_distance_f(
@@ -350,6 +360,7 @@ class XPBDSolver:
         hi,
         alpha,
         first,
+        weights: ti.template(),
         unilateral: ti.template(),
         relax,
         count: ti.template() = False,
@@ -357,7 +368,7 @@ class XPBDSolver:
         applied = 0  # constraints projected (counted on one thread only)
         for c in range(lo, hi):
             i, j = pairs[c][0], pairs[c][1]
-            wi, wj = self.inv_mass[i], self.inv_mass[j]
+            wi, wj = weights[i], weights[j]
             w = wi + wj
             d = self.x[i] - self.x[j]
             length = d.norm()
@@ -426,6 +437,7 @@ class XPBDSolver:
         limit_on: ti.i32,
         limit_passes: ti.i32,
         limit_relax: ti.f32,
+        contact_weight: ti.f32,
         recollide: ti.i32,
         recollide_margin: ti.f32,
         max_speed: ti.f32,
@@ -442,31 +454,31 @@ class XPBDSolver:
                     first = 1
                 self._solve_distance_f(
                     self.stretch_pair, self.stretch_rest, self.stretch_lambda,
-                    0, self.n_stretch, stretch_alpha, first, False, 1.0,
+                    0, self.n_stretch, stretch_alpha, first, self.inv_mass, False, 1.0,
                 )  # fmt: skip
                 self._solve_distance_f(
                     self.limit_pair, self.limit_length, self.limit_lambda,
-                    0, self.n_limit, 0.0, first, True, 1.0,
+                    0, self.n_limit, 0.0, first, self.inv_mass, True, 1.0,
                 )  # fmt: skip
                 self._solve_distance_f(
                     self.bend_pair, self.bend_rest, self.bend_lambda,
-                    0, self.n_bend, bend_alpha, first, False, 1.0,
+                    0, self.n_bend, bend_alpha, first, self.inv_mass, False, 1.0,
                 )  # fmt: skip
                 self._solve_attachments_f(attach_alpha, first)
                 self._solve_tethers_f()
-            self._collide_f(margin, friction, passes, pinch_depth)
+            self._collide_f(margin, friction, passes, pinch_depth, contact_weight, True)
             if limit_on:
                 for _ in range(limit_passes):
                     # A pass that finds every edge within the limit changes nothing, nor
                     # would the passes after it: stop there.
                     stretched = self._solve_distance_f(
                         self.stretch_pair, self.stretch_max, self.stretch_lambda,
-                        0, self.n_stretch, 0.0, 1, True, limit_relax, True,
+                        0, self.n_stretch, 0.0, 1, self.limit_w, True, limit_relax, True,
                     )  # fmt: skip
                     if stretched == 0:
                         break
                 if recollide:
-                    self._collide_f(recollide_margin, 0.0, passes, pinch_depth)
+                    self._collide_f(recollide_margin, 0.0, passes, pinch_depth, 1.0, False)
             self._finish_f(h, max_speed)
 
     @ti.func
@@ -635,11 +647,21 @@ class XPBDSolver:
         return pos + rot @ self.cap_la[k], pos + rot @ self.cap_lb[k]
 
     @ti.kernel
-    def _collide(self, margin: ti.f32, friction: ti.f32, passes: ti.i32, pinch_depth: ti.f32):
-        self._collide_f(margin, friction, passes, pinch_depth)
+    def _collide(
+        self,
+        margin: ti.f32,
+        friction: ti.f32,
+        passes: ti.i32,
+        pinch_depth: ti.f32,
+        contact_weight: ti.f32,
+        mark: ti.template(),
+    ):
+        self._collide_f(margin, friction, passes, pinch_depth, contact_weight, mark)
 
     @ti.func
-    def _collide_f(self, margin, friction, passes, pinch_depth):
+    def _collide_f(
+        self, margin, friction, passes, pinch_depth, contact_weight, mark: ti.template()
+    ):
         for i in range(self.n_vertices):
             if self.inv_mass[i] > 0.0:
                 p = self.x[i]
@@ -737,6 +759,8 @@ class XPBDSolver:
                             p = p - tangent
                         else:
                             p = p - tangent * (limit / slide)
+                if ti.static(mark):  # the strain limit moves placed vertices less
+                    self.limit_w[i] = self.inv_mass[i] * (contact_weight if pushed > 0.0 else 1.0)
                 self.x[i] = p
 
     @ti.kernel
