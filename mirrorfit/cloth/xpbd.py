@@ -551,12 +551,31 @@ class XPBDSolver:
         for k in range(self.n_capsules):
             j = self.cap_joint[k]
             a0, b0 = self._capsule_at(0, j, k)
-            travel = 0.0
-            for s in range(1, substeps + 1):
+            # Where it is at the sample instants; then, over every substep, how far it strays
+            # from the nearest sample and from moving uniformly (every point of a moved segment
+            # moves at most as its ends do).
+            for q in range(GATHER_SAMPLES + 1):
+                self.cap_sa[k, q], self.cap_sb[k, q] = self._capsule_at(
+                    q * substeps // GATHER_SAMPLES, j, k
+                )
+            move_a = self.cap_sa[k, GATHER_SAMPLES] - a0
+            move_b = self.cap_sb[k, GATHER_SAMPLES] - b0
+            travel, stray, wobble = 0.0, 0.0, 0.0
+            for s in range(substeps + 1):
                 a, b = self._capsule_at(s, j, k)
                 travel = ti.max(travel, ti.max((a - a0).norm(), (b - b0).norm()))
+                q = (s * GATHER_SAMPLES * 2 + substeps) // (2 * substeps)
+                stray = ti.max(
+                    stray, ti.max((a - self.cap_sa[k, q]).norm(), (b - self.cap_sb[k, q]).norm())
+                )
+                f = s / substeps
+                wobble = ti.max(
+                    wobble, ti.max((a - a0 - f * move_a).norm(), (b - b0 - f * move_b).norm())
+                )
             self.cap_travel[k] = travel
             self.cap_a0[k], self.cap_b0[k] = a0, b0
+            self.cap_stray[k] = stray
+            self.cap_move_a[k], self.cap_move_b[k], self.cap_wobble[k] = move_a, move_b, wobble
         # Contact pairs that may touch this frame (every point of a capsule moves at most its
         # travel); the rest cannot overlap and are skipped in every substep.
         for e in range(self.n_contact):
@@ -570,33 +589,6 @@ class XPBDSolver:
             ).norm()  # fmt: skip
             reach = ti.max(self.cap_ra[k], self.cap_rb[k]) + ti.max(self.cap_ra[o], self.cap_rb[o])
             self.con_active[e] = int(gap - self.cap_travel[k] - self.cap_travel[o] < reach)
-        # Where the capsule is at the sample instants, and how far from the nearest sample it
-        # strays at any substep (every point of a moved segment moves at most as its ends do).
-        for k in range(self.n_capsules):
-            j = self.cap_joint[k]
-            stray = 0.0
-            for q in range(GATHER_SAMPLES + 1):
-                self.cap_sa[k, q], self.cap_sb[k, q] = self._capsule_at(
-                    q * substeps // GATHER_SAMPLES, j, k
-                )
-            for s in range(substeps + 1):
-                q = (s * GATHER_SAMPLES * 2 + substeps) // (2 * substeps)
-                a, b = self._capsule_at(s, j, k)
-                stray = ti.max(
-                    stray, ti.max((a - self.cap_sa[k, q]).norm(), (b - self.cap_sb[k, q]).norm())
-                )
-            self.cap_stray[k] = stray
-            a0, b0 = self.cap_sa[k, 0], self.cap_sb[k, 0]
-            move_a = self.cap_sa[k, GATHER_SAMPLES] - a0
-            move_b = self.cap_sb[k, GATHER_SAMPLES] - b0
-            wobble = 0.0
-            for s in range(substeps + 1):
-                a, b = self._capsule_at(s, j, k)
-                f = s / substeps
-                wobble = ti.max(
-                    wobble, ti.max((a - a0 - f * move_a).norm(), (b - b0 - f * move_b).norm())
-                )
-            self.cap_move_a[k], self.cap_move_b[k], self.cap_wobble[k] = move_a, move_b, wobble
         # Per vertex the capsules that come nearest it within the frame: a limb that sweeps
         # across the cloth (an arm swung back past the hip) may start far from it. The vertex
         # is taken along its velocity.
