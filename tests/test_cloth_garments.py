@@ -15,6 +15,7 @@ from mirrorfit.cloth.garments import (
     load_garment,
     preset,
 )
+from mirrorfit.cloth.mesh import edge_face_counts
 from mirrorfit.config import load_config
 from mirrorfit.errors import ConfigError
 from mirrorfit.skeleton.builtin import builtin_skeleton
@@ -36,11 +37,6 @@ def tshirt(body):
 @pytest.fixture(scope="module")
 def dress(body):
     return build_garment(preset("dress"), body)
-
-
-def edge_face_counts(faces: np.ndarray) -> np.ndarray:
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    return np.unique(e, axis=0, return_counts=True)[1]
 
 
 def test_config_files_hold_the_built_in_garments():
@@ -95,7 +91,7 @@ def test_tshirt_resolution_and_topology(tshirt):
     mesh = tshirt.mesh
     assert mesh.n_vertices >= 2000
     assert mesh.render.n_vertices >= 5000
-    counts = edge_face_counts(mesh.faces)
+    counts = edge_face_counts(mesh.faces)[1]
     assert counts.max() == 2  # manifold
     # Openings: neckline, hem and two cuffs are the only borders; everything else is sewn.
     assert (counts == 1).sum() < 0.05 * len(counts)
@@ -108,14 +104,12 @@ def test_no_proxy_edge_is_far_shorter_than_the_resolution(name, tshirt, dress):
     # A sliver edge turns a sub-millimetre collision nudge into a tear-sized strain.
     garment = {"tshirt": tshirt, "dress": dress}[name]
     mesh = garment.mesh
-    edges = np.unique(
-        np.sort(np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]]]), axis=1), axis=0
-    )
+    edges, count = edge_face_counts(mesh.faces)
     length = np.linalg.norm(mesh.rest[edges[:, 0]] - mesh.rest[edges[:, 1]], axis=1)
     resolution_m = garment.config.resolution_cm / 100.0
     assert np.percentile(length, 1) >= 0.6 * resolution_m
     assert length.min() >= 0.4 * resolution_m
-    assert edge_face_counts(mesh.faces).max() == 2  # still a manifold
+    assert count.max() == 2  # still a manifold
 
 
 def test_tshirt_fits_over_the_body_at_rest(tshirt):
@@ -182,7 +176,7 @@ def test_a_pinhole_left_by_sewing_is_closed_and_openings_stay_open():
     uvs = np.random.default_rng(0).random((len(faces), 3, 2))
     filled, filled_uvs = _fill_small_holes(faces, uvs)
     assert len(filled) == len(faces) + 2 and len(filled_uvs) == len(filled)
-    counts = edge_face_counts(filled)
+    counts = edge_face_counts(filled)[1]
     assert (counts == 1).sum() == 16  # only the outer border (16 edges) is left open
     directed = np.concatenate([filled[:, [0, 1]], filled[:, [1, 2]], filled[:, [2, 0]]])
     assert len(np.unique(directed, axis=0)) == len(directed)  # the patch keeps the orientation

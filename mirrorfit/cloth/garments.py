@@ -20,7 +20,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from mirrorfit.cloth.capsules import Capsules, contact_give
-from mirrorfit.cloth.mesh import GarmentMesh, build_garment_mesh
+from mirrorfit.cloth.mesh import GarmentMesh, build_garment_mesh, edge_face_counts
 from mirrorfit.cloth.params import SolverParams
 from mirrorfit.config import from_dict, read_toml
 from mirrorfit.errors import ConfigError
@@ -637,8 +637,7 @@ def _fill_small_holes(faces: np.ndarray, face_uvs: np.ndarray, max_vertices: int
 
 def _border_paths(faces: np.ndarray, strides) -> list[np.ndarray]:
     """Vertex paths of k edges along the open borders (hem, cuffs, neckline): a hem tape."""
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    uniq, count = np.unique(e, axis=0, return_counts=True)
+    uniq, count = edge_face_counts(faces)
     border = uniq[count == 1]
     nxt: dict[int, list[int]] = {}
     for a, b in border.tolist():
@@ -728,9 +727,7 @@ def _lift(cfg: GarmentConfig, body: _Body, pattern: _Pattern, sewn: _Sewn) -> np
 
 def _adjacency(faces: np.ndarray, n: int):
     """Row-normalised neighbour means over all edges, and over open-boundary edges only."""
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    key = np.sort(e, axis=1)
-    uniq, count = np.unique(key, axis=0, return_counts=True)
+    uniq, count = edge_face_counts(faces)
     border = uniq[count == 1]
 
     def mean(pairs):
@@ -814,8 +811,7 @@ def _collapse_short_edges(p: np.ndarray, sewn: _Sewn, min_cm: float, rounds: int
     for _ in range(rounds):
         faces = sewn.faces
         n = len(p)
-        e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), 1)
-        edges, count = np.unique(e, axis=0, return_counts=True)
+        edges, count = edge_face_counts(faces)
         length = np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1)
         short = np.flatnonzero(length < min_cm)
         if not len(short):

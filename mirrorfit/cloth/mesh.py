@@ -63,9 +63,15 @@ class GarmentMesh:
 
 def unique_edges(faces: np.ndarray) -> np.ndarray:
     """(E, 2) sorted vertex pairs of every triangle edge, each once, in a stable order."""
+    return edge_face_counts(faces)[0]
+
+
+def edge_face_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """unique_edges(faces) and how many triangles share each (1: an open border)."""
     pairs = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     pairs = np.sort(pairs, axis=1)
-    return np.unique(pairs, axis=0).astype(np.int32)
+    edges, count = np.unique(pairs, axis=0, return_counts=True)
+    return edges.astype(np.int32), count
 
 
 def bending_pairs(faces: np.ndarray) -> np.ndarray:
