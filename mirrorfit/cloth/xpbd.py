@@ -107,9 +107,9 @@ class XPBDSolver:
         self.cap_la, self.cap_lb = vec(k), vec(k)
         self.cap_ra, self.cap_rb = scalar(k), scalar(k)
         self.cap_a, self.cap_b, self.cap_a_prev, self.cap_b_prev = vec(k), vec(k), vec(k), vec(k)
-        self.cap_a0, self.cap_b0, self.cap_travel = vec(k), vec(k), scalar(k)
-        # The capsule at GATHER_SAMPLES + 1 instants of the frame, and how far it strays from
-        # the nearest of them in between.
+        self.cap_travel = scalar(k)
+        # The capsule at GATHER_SAMPLES + 1 instants of the frame (the first: where it starts),
+        # and how far it strays from the nearest of them in between.
         self.cap_sa = ti.Vector.field(3, ti.f32, (k, GATHER_SAMPLES + 1))
         self.cap_sb = ti.Vector.field(3, ti.f32, (k, GATHER_SAMPLES + 1))
         self.cap_stray = scalar(k)
@@ -550,7 +550,6 @@ class XPBDSolver:
         # How far each capsule's ends travel during the frame (substep rows 0..S).
         for k in range(self.n_capsules):
             j = self.cap_joint[k]
-            a0, b0 = self._capsule_at(0, j, k)
             # Where it is at the sample instants; then, over every substep, how far it strays
             # from the nearest sample and from moving uniformly (every point of a moved segment
             # moves at most as its ends do).
@@ -558,6 +557,7 @@ class XPBDSolver:
                 self.cap_sa[k, q], self.cap_sb[k, q] = self._capsule_at(
                     q * substeps // GATHER_SAMPLES, j, k
                 )
+            a0, b0 = self.cap_sa[k, 0], self.cap_sb[k, 0]
             move_a = self.cap_sa[k, GATHER_SAMPLES] - a0
             move_b = self.cap_sb[k, GATHER_SAMPLES] - b0
             travel, stray, wobble = 0.0, 0.0, 0.0
@@ -573,20 +573,16 @@ class XPBDSolver:
                     wobble, ti.max((a - a0 - f * move_a).norm(), (b - b0 - f * move_b).norm())
                 )
             self.cap_travel[k] = travel
-            self.cap_a0[k], self.cap_b0[k] = a0, b0
             self.cap_stray[k] = stray
             self.cap_move_a[k], self.cap_move_b[k], self.cap_wobble[k] = move_a, move_b, wobble
         # Contact pairs that may touch this frame (every point of a capsule moves at most its
         # travel); the rest cannot overlap and are skipped in every substep.
         for e in range(self.n_contact):
             k, o = self.con_member[e], self.con_other[e]
-            s, t = self._segment_params(
-                self.cap_a0[k], self.cap_b0[k], self.cap_a0[o], self.cap_b0[o]
-            )
-            gap = (
-                self.cap_a0[k] + s * (self.cap_b0[k] - self.cap_a0[k])
-                - self.cap_a0[o] - t * (self.cap_b0[o] - self.cap_a0[o])
-            ).norm()  # fmt: skip
+            ka, kb = self.cap_sa[k, 0], self.cap_sb[k, 0]  # where the two start the frame
+            oa, ob = self.cap_sa[o, 0], self.cap_sb[o, 0]
+            s, t = self._segment_params(ka, kb, oa, ob)
+            gap = (ka + s * (kb - ka) - oa - t * (ob - oa)).norm()
             reach = ti.max(self.cap_ra[k], self.cap_rb[k]) + ti.max(self.cap_ra[o], self.cap_rb[o])
             self.con_active[e] = int(gap - self.cap_travel[k] - self.cap_travel[o] < reach)
         # Per vertex the capsules that come nearest it within the frame: a limb that sweeps
@@ -598,7 +594,7 @@ class XPBDSolver:
             for k in range(self.n_capsules):
                 # Out of reach however it moves relative to the vertex? (A body running with
                 # its cloth moves far in the world but little relative to it.)
-                a, b = self.cap_a0[k], self.cap_b0[k]
+                a, b = self.cap_sa[k, 0], self.cap_sb[k, 0]
                 axis = b - a
                 p = self.x[i]
                 t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
