@@ -63,6 +63,7 @@ def test_a_garment_file_starts_from_the_preset_of_its_kind(tmp_path):
         ("[solver]\nstrain_limit_relaxation = 2.5\n", "strain_limit_relaxation"),
         ("[solver]\ncontact_yield = 1.0\n", "contact_yield"),
         ("[solver]\nstrain_limit_contact_weight = 0.0\n", "strain_limit_contact_weight"),
+        ("[solver]\nstrain_guard = 0.03\n", "strain_guard"),
         ('kind = "toga"\n', "kind"),
     ],
 )

@@ -187,25 +187,21 @@ def test_capsules_pressed_together_yield_by_their_share():
 
 
 @pytest.mark.parametrize(
-    "pin,pinch,relative,contact_weight",
+    "pin,pinch,relative,overrides",
     [
-        (True, False, False, 1.0),
-        (False, False, True, 1.0),
-        (True, True, False, 1.0),
-        (True, "soft", False, 1.0),
-        (False, False, False, 0.25),
+        (True, False, False, {}),
+        (False, False, True, {}),
+        (True, True, False, {}),
+        (True, "soft", False, {}),
+        (False, False, False, {"strain_limit_contact_weight": 0.25}),
     ],
 )
-def test_kernels_match_the_numpy_reference(pin, pinch, relative, contact_weight):
+def test_kernels_match_the_numpy_reference(pin, pinch, relative, overrides):
     mesh, capsules = sheet(pin=pin)
     if pinch:
         capsules = pressed_capsules() if pinch == "soft" else pinching_capsules()
     params = SolverParams(
-        iterations=2,
-        bend_compliance=1e-3,
-        attach_compliance=1e-5,
-        damping=4.0,
-        strain_limit_contact_weight=contact_weight,
+        iterations=2, bend_compliance=1e-3, attach_compliance=1e-5, damping=4.0, **overrides
     )
     joint = 0 if relative else None
     sim = solver(mesh, capsules, params, damping_joint=joint)
@@ -219,13 +215,79 @@ def test_kernels_match_the_numpy_reference(pin, pinch, relative, contact_weight)
     assert np.abs(got - want).max() < 1e-4
 
 
-@pytest.mark.parametrize("contact_weight", [1.0, 0.25])
-def test_colour_parallel_sweeps_equal_the_in_order_sweep_bit_for_bit(contact_weight):
-    mesh, capsules = sheet(12)
-    params = SolverParams(strain_limit_contact_weight=contact_weight)
-    a = run(solver(mesh, capsules, params, serial=True), 10)
-    b = run(solver(mesh, capsules, params, serial=False), 10)
-    assert np.array_equal(a, b)
+@pytest.mark.parametrize("scene", ["sheet", "contact weight", "finger"])
+def test_colour_parallel_sweeps_equal_the_in_order_sweep_bit_for_bit(scene):
+    # The finger scene is one where the strain guard acts (see below).
+    mesh, capsules = curtain_and_finger() if scene == "finger" else sheet(12)
+    params = SolverParams(strain_limit_contact_weight=0.25 if scene == "contact weight" else 1.0)
+    frames = []
+    for serial in (True, False):
+        sim = solver(mesh, capsules, params, serial=serial)
+        out = []
+        for f in range(10):
+            pos, rot = finger_track(f, 4) if scene == "finger" else still_track(4)
+            sim.set_pose_track(pos, rot)
+            out.append(sim.simulate(DT, 4))
+        frames.append(np.array(out))
+    assert np.array_equal(frames[0], frames[1])
+
+
+def curtain_and_finger():
+    """A hanging curtain (2 cm edges, held along its top) and a finger-thin capsule under it."""
+    flat, faces, face_uvs = grid(11, 11, size=0.2)
+    rest = np.stack([flat[:, 0], flat[:, 2], np.zeros(len(flat))], 1)
+    top = np.flatnonzero(np.isclose(rest[:, 1], rest[:, 1].max()))
+    mesh = build_garment_mesh(
+        rest, faces, face_uvs, top, np.zeros(len(top), int), rest[top], pin_attachments=True
+    )
+    finger = Capsules(
+        np.array([0]), np.array([[0.01, 0.0, -0.1]]), np.array([[0.01, 0.0, 0.1]]),
+        np.array([0.013]), np.array([0.013]),
+    )  # fmt: skip
+    return mesh, finger
+
+
+def finger_track(frame: int, substeps: int = 8, speed: float = 2.0):
+    """The finger swept up at `speed` m/s, from 14 cm under the curtain's middle."""
+    return still_track(substeps, (0.0, speed * DT, 0.0), (0.0, -0.14 + speed * DT * frame, 0.0))
+
+
+def test_a_finger_swept_through_the_hem_does_not_tear_it():
+    # The finger passes between two hem vertices: the collisions alone push the two apart
+    # around it, and the strain limit pulls them back in. The guard keeps the edge whole.
+    mesh, finger = curtain_and_finger()
+    guard = preset("dress").solver.strain_guard
+    worst = {}
+    for g in (0.0, guard):
+        sim = solver(mesh, finger, dataclasses.replace(preset("dress").solver, strain_guard=g))
+        strain, deep = [], []
+        for f in range(6):
+            pos, rot = finger_track(f)
+            sim.set_pose_track(pos, rot)
+            x = sim.simulate(DT, 8)
+            strain.append(edge_strain(x, mesh.stretch, mesh.stretch_rest).max())
+            a, b = finger.world(pos[-1], rot[-1])
+            deep.append((body_distance(x, a, b, finger.radius_a, finger.radius_b) < -0.005).sum())
+        worst[g] = max(strain), max(deep)
+    assert worst[0.0][0] > 0.10  # without the guard the hem tears
+    assert worst[guard][0] <= guard + 0.005 and worst[guard][1] == 0
+
+
+def test_the_guard_in_the_kernels_matches_the_numpy_reference():
+    mesh, finger = curtain_and_finger()
+    params = preset("dress").solver
+    sim = solver(mesh, finger, params)
+    ref = ReferenceSolver(mesh, finger, params)
+    unguarded = ReferenceSolver(mesh, finger, dataclasses.replace(params, strain_guard=0.0))
+    for f in range(3):
+        pos, rot = finger_track(f)
+        for s in (sim, ref, unguarded):
+            s.set_pose_track(pos, rot)
+        got, want, off = sim.simulate(DT, 8), ref.simulate(DT, 8), unguarded.simulate(DT, 8)
+        assert np.abs(got - want).max() < 1e-5
+        # The guard acted: the reference without it tears.
+        assert edge_strain(off, mesh.stretch, mesh.stretch_rest).max() > 0.10
+        assert edge_strain(want, mesh.stretch, mesh.stretch_rest).max() < params.strain_guard + 1e-3
 
 
 def test_same_inputs_same_result_bit_for_bit():
@@ -248,14 +310,21 @@ def test_fast_capsule_pushes_a_sleeve_instead_of_tunnelling(garment):
     mesh, capsules = tube()
     params = dataclasses.replace(preset(garment).solver, gravity=(0.0, 0.0, 0.0))
     sim = solver(mesh, capsules, params)
-    substeps, speed = 6, np.array([0.0, 0.0, 4.0])  # 4 m/s sideways, 13 cm a frame
+    # Sideways up to 4 m/s within two frames (60 m/s^2), then on at 13 cm a frame: 2.2 cm a
+    # substep against a 2 cm gap. (From rest to 4 m/s in one substep no cloth keeps both
+    # bounds: it tears or the capsule passes into it.)
+    substeps, ramp = 6, 2 * DT
     for f in range(10):
-        pos, rot = still_track(substeps, speed * DT, speed * DT * f)
+        t = (f + np.linspace(0.0, 1.0, substeps + 1)) * DT
+        pos = np.zeros((substeps + 1, 1, 3))
+        pos[:, 0, 2] = np.where(t < ramp, 2.0 * t * t / ramp, 4.0 * (t - ramp / 2))
+        rot = np.tile(np.eye(3), (substeps + 1, 1, 1, 1))
         sim.set_pose_track(pos, rot)
         x = sim.simulate(DT, substeps)
         a, b = capsules.world(pos[-1], rot[-1])
         dist = body_distance(x, a, b, capsules.radius_a, capsules.radius_b)
         assert (dist < -0.005).mean() <= 0.005
+        assert edge_strain(x, mesh.stretch, mesh.stretch_rest).max() <= 0.10
     assert x[:, 2].mean() > 1.0  # carried along
 
 

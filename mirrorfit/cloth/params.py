@@ -29,6 +29,10 @@ class SolverParams:
     strain_limit_contact_weight: float = 1.0
     recollide: bool = True  # collide again after the strain limit
     recollide_tolerance: float = 0.0105  # m of the margin (and beyond) that second pass forgoes
+    # After that second pass, edges still stretched beyond this are limited anyway (up to
+    # strain_limit_passes plain sweeps): a few vertices may dip into the body rather than an
+    # edge tear where a thin limb slips between two vertices. 0 = off; else >= strain_limit.
+    strain_guard: float = 0.08
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
     collision_passes: int = 2  # push-out passes (overlapping capsules need more than one)
 
@@ -56,6 +60,11 @@ class SolverParams:
         if not 0 <= self.contact_yield < 1:
             raise ConfigError(
                 f"solver.contact_yield must be in 0..1 (exclusive), got {self.contact_yield}"
+            )
+        if self.strain_guard != 0 and not self.strain_limit <= self.strain_guard < 1:
+            raise ConfigError(
+                "solver.strain_guard must be 0 (off) or in strain_limit..1, "
+                f"got {self.strain_guard}"
             )
         if not 0 < self.strain_limit_contact_weight <= 1:
             raise ConfigError(

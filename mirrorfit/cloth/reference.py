@@ -84,6 +84,11 @@ class ReferenceSolver:
                     self._collide(
                         x_prev, a, b, a_prev, b_prev, friction=0.0, margin=p.recollide_margin
                     )
+                    for _ in range(p.strain_limit_passes if p.strain_guard > 0 else 0):
+                        self._sweep(
+                            m.stretch, m.stretch_rest * (1.0 + p.strain_guard), m.stretch_colours,
+                            np.zeros(len(m.stretch)), 0.0, unilateral=True,
+                        )  # fmt: skip
             finite = np.all(np.isfinite(self.x) & (np.abs(self.x) <= 1e4), axis=1)
             prev_ok = np.all(np.isfinite(x_prev) & (np.abs(x_prev) <= 1e4), axis=1)
             self.x[~finite] = np.where(prev_ok[:, None], x_prev, m.rest)[~finite]

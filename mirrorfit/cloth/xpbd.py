@@ -2,12 +2,13 @@
 
 Per substep: colliders and attachment targets from the substep's interpolated pose, predict
 (gravity, damping), distance constraints (stretch, bending) by coloured Gauss-Seidel, attachments,
-long-range tethers, capsule collisions with friction, then velocities with a clamp and a NaN
-guard. No kernel adds floats atomically, so a run is the same bit for bit every time. On a CPU
-one kernel (`_frame`) runs every substep of a frame on one thread, the same steps as @ti.func
-bodies in the same order: the loops are too small to gain from threads, and launching some 14
-kernels a substep cost more than the physics (4x slower). Elsewhere each step is its own kernel
-and the coloured sweeps run colour by colour in parallel.
+long-range tethers, capsule collisions with friction, a strain limit, a second (tolerant)
+collision pass and a strain guard after it, then velocities with a clamp and a NaN guard. No
+kernel adds floats atomically, so a run is the same bit for bit every time. On a CPU one kernel
+(`_frame`) runs every substep of a frame on one thread, the same steps as @ti.func bodies in the
+same order: the loops are too small to gain from threads, and launching some 14 kernels a
+substep cost more than the physics (4x slower). Elsewhere each step is its own kernel and the
+coloured sweeps run colour by colour in parallel.
 
 `ti.init` is the caller's business (mirrorfit.cloth.backend.init_taichi).
 """
@@ -90,6 +91,7 @@ class XPBDSolver:
         self.stretch_pair = ti.Vector.field(2, ti.i32, max(self.n_stretch, 1))
         self.stretch_rest, self.stretch_lambda = scalar(self.n_stretch), scalar(self.n_stretch)
         self.stretch_max = scalar(self.n_stretch)  # strain limit: rest * (1 + limit)
+        self.stretch_guard = scalar(self.n_stretch)  # and the guard after it: rest * (1 + guard)
         self.bend_pair = ti.Vector.field(2, ti.i32, max(self.n_bend, 1))
         self.bend_rest, self.bend_lambda = scalar(self.n_bend), scalar(self.n_bend)
         self.n_limit = len(mesh.limit)
@@ -152,6 +154,7 @@ class XPBDSolver:
         put(self.stretch_pair, mesh.stretch, np.int32)
         put(self.stretch_rest, mesh.stretch_rest)
         put(self.stretch_max, mesh.stretch_rest * (1.0 + params.strain_limit))
+        put(self.stretch_guard, mesh.stretch_rest * (1.0 + params.strain_guard))
         put(self.bend_pair, mesh.bend, np.int32)
         put(self.bend_rest, mesh.bend_rest)
         put(self.limit_pair, mesh.limit, np.int32)
@@ -231,7 +234,8 @@ class XPBDSolver:
                 p.iterations, p.margin, p.friction, p.collision_passes, p.pinch_depth,
                 int(limit_on), p.strain_limit_passes, p.strain_limit_relaxation,
                 p.strain_limit_contact_weight, int(limit_on and p.recollide),
-                p.recollide_margin, p.max_speed,
+                p.recollide_margin, int(limit_on and p.recollide and p.strain_guard > 0),
+                p.max_speed,
             )  # fmt: skip
             return self.positions()
         for s in range(1, substeps + 1):
@@ -268,6 +272,12 @@ class XPBDSolver:
                     self._collide(
                         p.recollide_margin, 0.0, p.collision_passes, p.pinch_depth, 1.0, False
                     )
+                    if p.strain_guard > 0:  # nor tear an edge doing so
+                        for _ in range(p.strain_limit_passes):
+                            self._sweep(
+                                self.stretch_pair, self.stretch_guard, self.stretch_lambda,
+                                self.stretch_colours, 0.0, 1, self.inv_mass, True,
+                            )  # fmt: skip
             self._finish(h, p.max_speed)
         return self.positions()
 
@@ -440,6 +450,7 @@ class XPBDSolver:
         contact_weight: ti.f32,
         recollide: ti.i32,
         recollide_margin: ti.f32,
+        guard_on: ti.i32,
         max_speed: ti.f32,
     ):
         # The same steps in the same order as the per-step kernels, on one thread: the loops
@@ -479,6 +490,14 @@ class XPBDSolver:
                         break
                 if recollide:
                     self._collide_f(recollide_margin, 0.0, passes, pinch_depth, 1.0, False)
+                if guard_on:  # nor tear an edge doing so
+                    for _ in range(limit_passes):
+                        stretched = self._solve_distance_f(
+                            self.stretch_pair, self.stretch_guard, self.stretch_lambda,
+                            0, self.n_stretch, 0.0, 1, self.inv_mass, True, 1.0, True,
+                        )  # fmt: skip
+                        if stretched == 0:
+                            break
             self._finish_f(h, max_speed)
 
     @ti.func
