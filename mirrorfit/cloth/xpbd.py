@@ -479,6 +479,7 @@ class XPBDSolver:
                 self._solve_tethers_f()
             self._collide_f(margin, friction, passes, pinch_depth, contact_weight, True)
             if limit_on:
+                within = 0
                 for _ in range(limit_passes):
                     # A pass that finds every edge within the limit changes nothing, nor
                     # would the passes after it: stop there.
@@ -487,10 +488,15 @@ class XPBDSolver:
                         0, self.n_stretch, 0.0, 1, self.limit_w, True, limit_relax, True,
                     )  # fmt: skip
                     if stretched == 0:
+                        within = 1
                         break
+                recollided = 1
                 if recollide:
-                    self._collide_f(recollide_margin, 0.0, passes, pinch_depth, 1.0, False)
-                if guard_on:  # nor tear an edge doing so
+                    recollided = self._collide_f(
+                        recollide_margin, 0.0, passes, pinch_depth, 1.0, False, True
+                    )
+                # Every edge within the limit and none moved since: none beyond the guard.
+                if guard_on and (within == 0 or recollided > 0):  # nor tear an edge doing so
                     for _ in range(limit_passes):
                         stretched = self._solve_distance_f(
                             self.stretch_pair, self.stretch_guard, self.stretch_lambda,
@@ -667,8 +673,16 @@ class XPBDSolver:
 
     @ti.func
     def _collide_f(
-        self, margin, friction, passes, pinch_depth, contact_weight, mark: ti.template()
+        self,
+        margin,
+        friction,
+        passes,
+        pinch_depth,
+        contact_weight,
+        mark: ti.template(),
+        count: ti.template() = False,
     ):
+        touched = 0  # vertices found inside a capsule (counted on one thread only)
         for i in range(self.n_vertices):
             if self.inv_mass[i] > 0.0:
                 p = self.x[i]
@@ -701,6 +715,8 @@ class XPBDSolver:
                                 second = dist
                     if inside == 0:
                         break
+                    if ti.static(count) and pass_index == 0:
+                        touched += 1
                     rel = p - best_c
                     n = rel / ti.max(rel.norm(), 1e-9)
                     if rel.norm() < 1e-9:
@@ -769,6 +785,7 @@ class XPBDSolver:
                 if ti.static(mark):  # the strain limit moves placed vertices less
                     self.limit_w[i] = self.inv_mass[i] * (contact_weight if pushed > 0.0 else 1.0)
                 self.x[i] = p
+        return touched
 
     @ti.kernel
     def _finish(self, h: ti.f32, max_speed: ti.f32):
