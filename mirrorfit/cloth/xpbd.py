@@ -479,17 +479,9 @@ class XPBDSolver:
                 self._solve_tethers_f()
             self._collide_f(margin, friction, passes, pinch_depth, contact_weight, True)
             if limit_on:
-                within = 0
-                for _ in range(limit_passes):
-                    # A pass that finds every edge within the limit changes nothing, nor
-                    # would the passes after it: stop there.
-                    stretched = self._solve_distance_f(
-                        self.stretch_pair, self.stretch_max, self.stretch_lambda,
-                        0, self.n_stretch, 0.0, 1, self.limit_w, True, limit_relax, True,
-                    )  # fmt: skip
-                    if stretched == 0:
-                        within = 1
-                        break
+                within = self._limit_edges_f(
+                    self.stretch_max, self.limit_w, limit_relax, limit_passes
+                )
                 recollided = 1
                 if recollide:
                     recollided = self._collide_f(
@@ -497,14 +489,24 @@ class XPBDSolver:
                     )
                 # Every edge within the limit and none moved since: none beyond the guard.
                 if guard_on and (within == 0 or recollided > 0):  # nor tear an edge doing so
-                    for _ in range(limit_passes):
-                        stretched = self._solve_distance_f(
-                            self.stretch_pair, self.stretch_guard, self.stretch_lambda,
-                            0, self.n_stretch, 0.0, 1, self.inv_mass, True, 1.0, True,
-                        )  # fmt: skip
-                        if stretched == 0:
-                            break
+                    self._limit_edges_f(self.stretch_guard, self.inv_mass, 1.0, limit_passes)
             self._finish_f(h, max_speed)
+
+    @ti.func
+    def _limit_edges_f(self, max_length: ti.template(), weights: ti.template(), relax, passes):
+        # Up to `passes` sweeps shortening edges beyond max_length; 1 if one found none.
+        within = 0
+        for _ in range(passes):
+            # A pass that finds every edge within the limit changes nothing, nor would the
+            # passes after it: stop there.
+            stretched = self._solve_distance_f(
+                self.stretch_pair, max_length, self.stretch_lambda,
+                0, self.n_stretch, 0.0, 1, weights, True, relax, True,
+            )  # fmt: skip
+            if stretched == 0:
+                within = 1
+                break
+        return within
 
     @ti.func
     def _nearest_on(self, k, p, prev: ti.template()):
