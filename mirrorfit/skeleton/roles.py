@@ -1,7 +1,8 @@
 """Find anatomical roles (hips, thigh_l, hand_r, ...) among a skeleton's joints by name.
 
-Works for the built-in skeleton, Bandai Namco (`UpperArm_L`), CMU/Mixamo (`LeftForeArm`)
-and ASF-style (`lhumerus`) names; a config can override any role with a joint name.
+Works for the built-in skeleton, Bandai Namco (`UpperArm_L`), CMU/Mixamo (`LeftForeArm`),
+iClone Character Creator (`CC_Base_L_Upperarm`) and ASF-style (`lhumerus`) names; a config
+can override any role with a joint name. Twist, share and finger bones match no role.
 """
 
 import re
@@ -12,6 +13,9 @@ from mirrorfit.skeleton.model import Skeleton
 SIDED_ROLES = ("shoulder", "upper_arm", "forearm", "hand", "thigh", "shin", "foot", "toes")
 CENTRAL_ROLES = ("hips", "spine", "chest", "neck", "head")
 ROLES = CENTRAL_ROLES + tuple(f"{r}_{s}" for r in SIDED_ROLES for s in "lr")
+
+# Rig-wide name prefixes that carry no anatomy (Character Creator's `CC_Base_`).
+_RIG_PREFIX = re.compile(r"^cc_base_")
 
 # Base names (side and separators removed, lower case) -> role.
 _BASE_NAMES = {
@@ -24,12 +28,16 @@ _BASE_NAMES = {
     "spine1": "spine",
     "spine2": "spine",
     "spine3": "spine",
+    "spine01": "spine",
+    "spine02": "spine",
+    "waist": "spine",
     "lowerback": "spine",
     "upperback": "spine",
     "thorax": "chest",
     "neck": "neck",
     "neck1": "neck",
     "lowerneck": "neck",
+    "necktwist01": "neck",  # Character Creator has no plain neck bone
     "head": "head",
     "shoulder": "shoulder",
     "clavicle": "shoulder",
@@ -64,7 +72,7 @@ _BASE_NAMES = {
 def _split_side(name: str) -> tuple[str, str]:
     """(base, side) with side in {'l', 'r', ''}."""
     raw = name.split(":")[-1]
-    lower = raw.lower()
+    lower = _RIG_PREFIX.sub("", raw.lower())
     for side, word in (("l", "left"), ("r", "right")):
         if word in lower:
             return re.sub(r"[^a-z0-9]", "", lower.replace(word, "")), side
@@ -99,9 +107,10 @@ def find_roles(skeleton: Skeleton, overrides: dict[str, str] | None = None) -> d
         if role == "hips" and "hips" in found:
             continue  # e.g. a `joint_Root` above `Hips`: keep the first, overridden below
         found.setdefault(role, j)
-    # Prefer a joint literally called hips/pelvis over a generic root.
+    # Prefer a joint literally called hips/pelvis over a generic root; the topmost one, since
+    # Character Creator's `CC_Base_Pelvis` is a sibling of the spine under `CC_Base_Hip`.
     for j, name in enumerate(skeleton.names):
-        if _split_side(name)[0] in ("hips", "pelvis"):
+        if _split_side(name) in (("hips", ""), ("hip", ""), ("pelvis", "")):
             found["hips"] = j
             break
     for arm in ("shoulder_l", "upper_arm_l", "shoulder_r", "upper_arm_r"):
