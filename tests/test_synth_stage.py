@@ -59,9 +59,11 @@ def test_writes_the_five_artifacts_frame_for_frame(clip_dir, walk_bvh):
     out, calls = clip_dir
     assert sorted(p.name for p in out.iterdir()) == [
         "camera.json",
+        "markers.npz",
         "masks",
         "meta.json",
         "pose.bvh",
+        "skin",
         "video.mp4",
     ]
     source = read_bvh(walk_bvh)

@@ -5,7 +5,14 @@ and the global flicker gain, so no separate post pass is needed: a multisample r
 nothing, without MSAA) gives the final image. Alpha is body coverage: 1 from the body, 0 from
 everything else (objects blend colour only), so the resolved alpha is the share of a pixel's
 samples that the body covers.
+
+A second, integer target gets each pixel's surface id (the truth for markers.npz and skin/),
+from the same fragments and depth test as the colour, so it is exactly what is seen:
+0 not body, 1 bare skin, 2 suit ground, 3 + k suit square k (k = row * columns + column of the
+suit's cell table) where the pixel centre lies inside the square.
 """
+
+ID_NONE, ID_SKIN, ID_GROUND, ID_FIRST_SQUARE = 0, 1, 2, 3
 
 # Shared by all fragment shaders: `sensor(colour)` applies gain and noise.
 SENSOR = """
@@ -78,7 +85,8 @@ in vec3 v_normal;
 in vec2 v_uv;
 flat in int v_chart;
 flat in ivec2 v_cell_base;
-out vec4 f_color;
+layout(location = 0) out vec4 f_color;
+layout(location = 1) out uint f_id;
 """
     + SENSOR
     + """
@@ -86,6 +94,7 @@ void main() {
     vec3 n = normalize(v_normal);
     float shade = u_ambient + u_light * max(dot(n, u_light_dir), 0.0);
     vec3 albedo = u_skin_rgb;
+    f_id = 1u;
     if (v_chart >= 0) {
         vec2 cell = floor(v_uv / u_pitch);
         vec2 local = v_uv - cell * u_pitch;
@@ -97,6 +106,9 @@ void main() {
         ivec2 texel = clamp(ivec2(cell) + v_cell_base, ivec2(0), textureSize(u_layout, 0) - 1);
         uint colour = texelFetch(u_layout, texel, 0).r;
         albedo = mix(u_palette[0], u_palette[1 + int(colour)], cover.x * cover.y);
+        ivec2 table = textureSize(u_layout, 0);
+        bool on_square = all(greaterThanEqual(inside, vec2(0.0)));  // the pixel centre
+        f_id = on_square ? 3u + uint(texel.y * table.x + texel.x) : 2u;
     }
     f_color = vec4(sensor(albedo * shade), 1.0);
 }
@@ -116,12 +128,14 @@ SCENE_FRAGMENT = (
     """
 #version 330
 uniform sampler2D u_scene;  // full-size backdrop, row 0 = top (framebuffer rows are image rows)
-out vec4 f_color;
+layout(location = 0) out vec4 f_color;
+layout(location = 1) out uint f_id;
 """
     + SENSOR
     + """
 void main() {
     f_color = vec4(sensor(texelFetch(u_scene, ivec2(gl_FragCoord.xy), 0).rgb), 0.0);
+    f_id = 0u;
 }
 """
 )
@@ -158,7 +172,8 @@ in vec2 v_pix;
 flat in vec4 v_geom;
 flat in vec4 v_color;
 flat in vec4 v_extra;
-out vec4 f_color;
+layout(location = 0) out vec4 f_color;
+layout(location = 1) out uint f_id;
 """
     + SENSOR
     + """
@@ -176,6 +191,7 @@ void main() {
         }
     }
     f_color = vec4(sensor(c), alpha);  // blended into colour only: alpha stays 0 (not body)
+    f_id = 0u;  // integer targets are never blended
 }
 """
 )

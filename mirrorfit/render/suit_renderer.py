@@ -12,6 +12,11 @@ the frame is drawn once without MSAA, and again with MSAA only inside the body's
 pixel's samples covered by the body; the mask is alpha >= 1/2. Pixels outside the box hold no
 body, and if the box ever missed a part, that part would simply stay aliased: the mask is exact
 either way.
+
+Truth ids: the frame's first (full, single-sample) pass also writes each pixel's surface id into
+a 16-bit integer target (see shaders.py: skin, suit ground, square k), read back beside the
+colour; `square_stats` reduces it to each square's visible area and centroid, `skin_mask`
+to the bare skin's mask. With MSAA the ids stay those of the pixel centres.
 """
 
 from dataclasses import dataclass, field
@@ -87,6 +92,19 @@ def coverage_threshold(samples: int) -> int:
     """The 8-bit resolved coverage at and above which at least half the samples were body."""
     needed = (samples + 1) // 2
     return int(np.ceil((needed - 0.5) / samples * 255.0))
+
+
+def square_stats(ids: np.ndarray, n_squares: int) -> tuple[np.ndarray, np.ndarray]:
+    """(area (n,) int64, centroid (n, 2) float64 x, y) of each square's pixels in `ids`."""
+    flat = ids.reshape(-1)
+    where = np.flatnonzero(flat >= shaders.ID_FIRST_SQUARE)
+    square = flat[where].astype(np.int64) - shaders.ID_FIRST_SQUARE
+    area = np.bincount(square, minlength=n_squares)[:n_squares]
+    rows, cols = np.divmod(where, ids.shape[1])
+    sum_x = np.bincount(square, weights=cols, minlength=n_squares)[:n_squares]
+    sum_y = np.bincount(square, weights=rows, minlength=n_squares)[:n_squares]
+    seen = np.maximum(area, 1)
+    return area, np.stack([sum_x / seen, sum_y / seen], axis=1)
 
 
 class SuitRenderer:
@@ -192,7 +210,15 @@ class SuitRenderer:
         prog["u_max_filter"].value = float(pattern.max_filter_cm)
         self.scene_prog["u_scene"].value = 2
 
-        self.fbo = ctx.framebuffer([ctx.renderbuffer((w, h), 4)], ctx.depth_renderbuffer((w, h)))
+        colour = ctx.renderbuffer((w, h), 4)
+        depth = ctx.depth_renderbuffer((w, h))
+        self.id_buffer = ctx.renderbuffer((w, h), 1, dtype="u2")
+        self.fbo = ctx.framebuffer([colour, self.id_buffer], depth)
+        # The MSAA resolve must not touch the integer target: it blits into the colour alone.
+        self.colour_fbo = ctx.framebuffer([colour], depth)
+        self.n_squares = int(np.asarray(pattern.cells).size)
+        if self.n_squares + shaders.ID_FIRST_SQUARE > 0xFFFF:
+            raise ValueError(f"{self.n_squares} suit squares do not fit 16-bit surface ids")
         self.msaa_fbo = None
         if self.samples > 1:
             self.msaa_fbo = ctx.framebuffer(
@@ -239,6 +265,7 @@ class SuitRenderer:
         """(H, W, 4) uint8, row 0 = top: RGB, and alpha = the body's share of the pixel (0..255).
 
         skin_matrices: (n_influences, 4, 4) world-from-bind matrices of the skinning influences.
+        The frame's surface ids stay in the id target until the next frame (`read_ids`).
         """
         ctx = self.ctx
         mats = np.asarray(skin_matrices, dtype=np.float32).reshape(self.n_influences, 4, 4)
@@ -260,14 +287,29 @@ class SuitRenderer:
         if box is not None:
             self.msaa_fbo.scissor = box
             self._draw(self.msaa_fbo, n_objects)
-            self.fbo.scissor = box
-            self.fbo.use()  # the blit below is scissored to the box too
-            ctx.copy_framebuffer(self.fbo, self.msaa_fbo)
-            self.fbo.scissor = None
+            self.colour_fbo.scissor = box
+            self.colour_fbo.use()  # the blit below is scissored to the box too
+            ctx.copy_framebuffer(self.colour_fbo, self.msaa_fbo)
+            self.colour_fbo.scissor = None
         w, h = self.size
         rgba = np.empty((h, w, 4), dtype=np.uint8)
         self.fbo.read_into(rgba, components=4, attachment=0, alignment=1)
         return rgba
+
+    def read_ids(self) -> np.ndarray:
+        """(H, W) uint16 surface ids of the last rendered frame (shaders.py: 0 none, 1 skin,
+        2 suit ground, 3 + k square k), row 0 = top."""
+        w, h = self.size
+        ids = np.empty((h, w), dtype=np.uint16)
+        self.fbo.read_into(ids, components=1, attachment=1, alignment=1, dtype="u2")
+        return ids
+
+    def render_with_ids(
+        self, skin_matrices: np.ndarray, look: FrameLook
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """`render_rgba`'s image and `read_ids`' ids of the same frame."""
+        rgba = self.render_rgba(skin_matrices, look)
+        return rgba, self.read_ids()
 
     def _draw(self, fbo: moderngl.Framebuffer, n_objects: int) -> None:
         ctx = self.ctx
@@ -304,6 +346,16 @@ class SuitRenderer:
         return cv2.threshold(alpha, self.mask_threshold - 1, 255, cv2.THRESH_BINARY)[1]
 
     @staticmethod
+    def skin_mask(ids: np.ndarray) -> np.ndarray:
+        """(H, W) uint8: 255 where bare skin is seen, else 0."""
+        return cv2.compare(ids, shaders.ID_SKIN, cv2.CMP_EQ)
+
+    def square_stats(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per suit square: visible pixel count (n,) and pixel centroid (n, 2) x, y (0 where
+        unseen), from the ids of one frame."""
+        return square_stats(ids, self.n_squares)
+
+    @staticmethod
     def rgb_of(rgba: np.ndarray) -> np.ndarray:
         return cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
 
@@ -319,6 +371,7 @@ class SuitRenderer:
             return
         fbos = [self.fbo] + ([self.msaa_fbo] if self.msaa_fbo is not None else [])
         attachments = [a for f in fbos for a in (*f.color_attachments, f.depth_attachment)]
+        fbos.append(self.colour_fbo)  # shares the first framebuffer's attachments
         vaos = (self.body_vao, self.scene_vao, self.object_vao)
         buffers = (self.body_vbo, self.object_vbo)
         textures = (self.skin_tex, self.layout_tex, self.scene_tex)

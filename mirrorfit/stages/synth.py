@@ -1,9 +1,11 @@
 """`synth`: render a skinned body in a marker suit, driven by a BVH, through a fitted camera.
 
 Writes into one folder (atomically): video.mp4 (H.264), masks/NNNNNN.png (exact, from the
-same render), pose.bvh (the motion as rendered, one frame per video frame), camera.json and
-meta.json. Frames are streamed: the GPU (or llvmpipe) renders frame k while ffmpeg encodes
-earlier frames in its own process and a small thread pool writes mask PNGs.
+same render), skin/NNNNNN.png (the bare skin seen), markers.npz (each suit square's visible
+area and centroid per frame, mirrorfit/synth/truth.py), pose.bvh (the motion as rendered, one
+frame per video frame), camera.json and meta.json. Frames are streamed: the GPU (or llvmpipe)
+renders frame k while ffmpeg encodes earlier frames in its own process and a small thread pool
+writes the mask PNGs and the marker rows.
 """
 
 import json
@@ -46,6 +48,7 @@ from mirrorfit.synth.config import SynthConfig, parse_frames
 from mirrorfit.synth.lighting import LightSchedule, make_light
 from mirrorfit.synth.root import remove_horizontal_drift
 from mirrorfit.synth.suit import make_suit_pattern, pattern_summary
+from mirrorfit.synth.truth import MarkerTruthWriter
 
 META_FORMAT = "mirrorfit.synth"
 META_FORMAT_VERSION = 1
@@ -211,11 +214,15 @@ def frame_look(clip: Clip, config: SynthConfig, index: int) -> FrameLook:
 def render_frames(
     clip: Clip, folder: Path, config: SynthConfig, progress: Progress, seconds: dict
 ) -> str:
-    """video.mp4 and masks/ into `folder`; returns the GL renderer's name."""
+    """video.mp4, masks/, skin/ and markers.npz into `folder`; returns the GL renderer's name."""
     motion, body = clip.motion, clip.body
     per_m = 100.0 / clip.unit_cm
     masks_dir = folder / "masks"
     masks_dir.mkdir()
+    skin_dir = folder / "skin"
+    skin_dir.mkdir()
+    n_frames = motion.n_frames
+    markers = MarkerTruthWriter(folder / ".markers_scratch", n_frames, clip.pattern.cells)
     renderer = SuitRenderer(
         body,
         clip.camera,
@@ -228,12 +235,13 @@ def render_frames(
         far=config.camera.far_m * per_m,
     )
     gl_name = renderer_name(renderer.ctx)
-    n_frames = motion.n_frames
     t_render = 0.0
     pending: deque[Future] = deque()
 
-    def save_mask(index: int, rgba: np.ndarray) -> None:
+    def save_truth(index: int, rgba: np.ndarray, ids: np.ndarray) -> None:
         write_mask(masks_dir, index, renderer.mask_from_coverage(rgba))
+        write_mask(skin_dir, index, renderer.skin_mask(ids))
+        markers.put(index, *renderer.square_stats(ids))
 
     def save_frame(rgba: np.ndarray) -> None:
         video.write(renderer.rgb_of(rgba))
@@ -253,10 +261,10 @@ def render_frames(
                 index = start + k
                 look = frame_look(clip, config, index)
                 t0 = time.perf_counter()
-                rgba = renderer.render_rgba(matrices[k], look)
+                rgba, ids = renderer.render_with_ids(matrices[k], look)
                 t_render += time.perf_counter() - t0
                 pending.append(video_pool.submit(save_frame, rgba))
-                pending.append(mask_pool.submit(save_mask, index, rgba))
+                pending.append(mask_pool.submit(save_truth, index, rgba, ids))
                 while len(pending) > 2 * MAX_PENDING:
                     pending.popleft().result()  # a writer's error is raised here
                 progress(index + 1, n_frames, "synth")
@@ -265,6 +273,9 @@ def render_frames(
         t_close = time.perf_counter()
     seconds["render"] = t_render
     seconds["encode_tail"] = time.perf_counter() - t_close
+    t0 = time.perf_counter()
+    markers.write(folder / "markers.npz", config.size, to_dict(config))
+    seconds["markers"] = time.perf_counter() - t0
     return gl_name
 
 
