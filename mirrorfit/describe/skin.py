@@ -200,7 +200,7 @@ def sample_skin_pixels(
 class SkinConfig:
     """Where and how skin blobs are looked for (describe's [skin] table)."""
 
-    work_height_px: int = 320  # the person's box is scaled to at most this height first
+    work_height_px: int = 320  # every k-th pixel of the box is looked at, k: at most this tall
     dilate_fraction: float = 0.03  # the person mask grows by this share of the box height
     open_px: int = 1  # opening radius at the working scale (drops speckle)
     min_area_fraction: float = 0.002  # of the person's area: smaller blobs are dropped
@@ -243,26 +243,19 @@ def detect_skin_blobs(
     cx1, cy1 = min(width, x0 + bw + pad), min(height, y0 + bh + pad)
     rgb = frame_rgb[cy0:cy1, cx0:cx1]
     person = mask[cy0:cy1, cx0:cx1]
-    # Shrink by a whole factor (OpenCV's fast area-averaging path) to at most work_height_px.
+    # Every factor-th pixel, to at most work_height_px rows: skin regions are large, and
+    # striding costs nothing where averaging would cost more than the classification.
     factor = max(1, -(-(cy1 - cy0) // config.work_height_px))
     if factor > 1:
-        cy1 = cy0 + (cy1 - cy0) // factor * factor
-        cx1 = cx0 + max(factor, (cx1 - cx0) // factor * factor)
-        rgb = frame_rgb[cy0:cy1, cx0:cx1]
-        person = mask[cy0:cy1, cx0:cx1]
-        rgb = cv2.resize(rgb, None, fx=1 / factor, fy=1 / factor, interpolation=cv2.INTER_AREA)
-        person = cv2.resize(
-            person, None, fx=1 / factor, fy=1 / factor, interpolation=cv2.INTER_AREA
-        )
-        person = np.where(person >= 128, np.uint8(255), np.uint8(0))
+        rgb = rgb[factor // 2 :: factor, factor // 2 :: factor]
+        person = np.ascontiguousarray(person[factor // 2 :: factor, factor // 2 :: factor])
     scale = 1.0 / factor
     person_area = cv2.countNonZero(person)
     if person_area == 0:
         return empty
     grow = round(config.dilate_fraction * bh * scale)
     if grow > 0:
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))
-        person = cv2.dilate(person, kernel)
+        person = cv2.dilate(person, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8))
     skin = classifier.skin_table()[_bin_index(rgb, classifier.bins)]
     skin = cv2.bitwise_and(skin, person)
     if config.open_px:
@@ -272,6 +265,6 @@ def detect_skin_blobs(
     area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
     keep = np.flatnonzero(area >= max(1.0, config.min_area_fraction * person_area))
     keep = keep[np.argsort(-area[keep], kind="stable")][: config.max_blobs]
-    # Centroids back to frame pixels: a working pixel j covers frame [j, j + 1) / scale.
-    xy = (centroids[1:][keep] + 0.5) / scale - 0.5 + np.array([cx0, cy0])
+    # Centroids back to frame pixels: working pixel j is frame pixel j * factor + factor // 2.
+    xy = centroids[1:][keep] * factor + factor // 2 + np.array([cx0, cy0])
     return xy.astype(np.float32), (area[keep] / scale**2).astype(np.float32)

@@ -23,16 +23,22 @@ class MarkerConfig:
     hue_tolerance_deg: float = 40.0  # a marker pixel's hue is within this of its class's
     min_saturation: float = 0.5  # skin (~0.42) and grey fringes stay out; markers are ~0.8
     min_value: float = 0.12  # darker pixels have no reliable hue
+    # A marker's pixels average at least this saturation: skin's edge against a dark room,
+    # blurred by the video's halved chroma, passes min_saturation as reddish specks, but
+    # weakly (~0.5), while every square has a core near the suit's 0.8.
+    min_blob_saturation: float = 0.6
     min_area_px: float = 6.0  # smallest marker kept, in pixels...
-    min_area_fraction: float = 2e-4  # ...or this share of the silhouette's area, if larger
+    min_area_fraction: float = 1.5e-4  # ...or this share of the silhouette's area, if larger
     max_area_fraction: float = 0.03  # larger blobs are not one square
     erode_mask_px: int = 0  # shrink the person mask first (for segmentation's ragged edges)
 
     def validate(self) -> None:
         if not 0 < self.hue_tolerance_deg <= 45:
             raise ConfigError("markers.hue_tolerance_deg must be within (0, 45]")
-        if not (0 <= self.min_saturation < 1 and 0 <= self.min_value < 1):
+        if not all(0 <= v < 1 for v in (self.min_saturation, self.min_value)):
             raise ConfigError("markers.min_saturation and min_value must be within [0, 1)")
+        if not 0 <= self.min_blob_saturation < 1:
+            raise ConfigError("markers.min_blob_saturation must be within [0, 1)")
         if self.min_area_px < 1 or not 0 <= self.min_area_fraction < self.max_area_fraction <= 1:
             raise ConfigError(
                 "markers: need min_area_px >= 1 and 0 <= min_area_fraction < max_area_fraction <= 1"
@@ -74,15 +80,18 @@ def hue_class_lut(config: MarkerConfig) -> np.ndarray:
     return _LUT_CACHE[key]
 
 
-def marker_class_image(rgb: np.ndarray, mask: np.ndarray, config: MarkerConfig) -> np.ndarray:
-    """(H, W) uint8: 1 + class where a pixel inside `mask` has a marker's colour, else 0."""
+def marker_class_image(
+    rgb: np.ndarray, mask: np.ndarray, config: MarkerConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) uint8: 1 + class where a pixel inside `mask` has a marker's colour, else 0;
+    and the (H, W) uint8 saturation."""
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL)
     hue, sat, val = cv2.split(hsv)
     classes = cv2.LUT(hue, hue_class_lut(config))
     keep = (sat >= round(255 * config.min_saturation)) & (val >= round(255 * config.min_value))
     keep &= mask > 0
     classes[~keep] = 0
-    return classes
+    return classes, sat
 
 
 def detect_markers(
@@ -106,7 +115,7 @@ def detect_markers(
         return Markers.empty()
     min_area = max(config.min_area_px, config.min_area_fraction * person_area)
     max_area = config.max_area_fraction * person_area
-    classes = marker_class_image(rgb, mask, config)
+    classes, sat = marker_class_image(rgb, mask, config)
     # One labelling of all marker pixels (OpenCV's labelling without stats is several times
     # faster than with), then one group per (component, class): squares of two colours that
     # touch through a blurred gap come apart again, and a fringe of another hue on a square's
@@ -123,7 +132,9 @@ def detect_markers(
     area = np.bincount(key, minlength=n_keys)
     sum_x = np.bincount(key, weights=x, minlength=n_keys)
     sum_y = np.bincount(key, weights=y, minlength=n_keys)
-    groups = np.flatnonzero((area >= min_area) & (area <= max_area))
+    sum_sat = np.bincount(key, weights=sat.ravel()[flat], minlength=n_keys)
+    saturated = sum_sat >= (255 * config.min_blob_saturation) * area
+    groups = np.flatnonzero((area >= min_area) & (area <= max_area) & saturated)
     area = area[groups]
     xy = np.stack([sum_x[groups], sum_y[groups]], axis=1) / area[:, None] + np.asarray(offset)
     return Markers(xy.astype(np.float32), (groups % 3).astype(np.int8), area.astype(np.float32))
