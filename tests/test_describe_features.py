@@ -86,3 +86,19 @@ def test_wrong_format_newer_version_and_bad_offsets_are_refused(tmp_path):
     (tmp_path / "junk.npz").write_text("not a zip")
     with pytest.raises(InputError, match="readable"):
         read_features(tmp_path / "junk.npz")
+
+
+def test_the_streaming_writer_writes_what_the_in_memory_set_holds(tmp_path):
+    from mirrorfit.io.features import FeatureWriter
+
+    rng = np.random.default_rng(3)
+    frames = [_frame(rng, int(rng.integers(0, 9)), 100) for _ in range(7)]
+    frames[2] = FrameFeatures.empty(with_skin=True)
+    write_features(tmp_path / "a.npz", FeatureSet.from_frames(frames, (64, 48), 30.0, {"k": 1}))
+    with FeatureWriter(tmp_path / "b.npz", with_skin=True) as writer:
+        for frame in frames:
+            writer.add(frame)
+        writer.write((64, 48), 30.0, {"k": 1})
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    back = read_features(tmp_path / "b.npz")
+    np.testing.assert_array_equal(back.hog[5], frames[5].hog)

@@ -5,6 +5,7 @@ array of F + 1 entries, so frame i's rows are `offsets[i]:offsets[i + 1]`.
 """
 
 import json
+import tempfile
 import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -199,6 +200,56 @@ def write_features(path: str | Path, features: FeatureSet) -> Path:
     with atomic_file(path) as tmp:
         write_npz_deterministic(tmp, arrays)
     return Path(path)
+
+
+class FeatureWriter:
+    """Collects frames one at a time and writes features.npz; the HOG rows (9216 floats a
+    frame, the bulk) wait in an anonymous scratch file beside the output instead of memory,
+    so a long clip's memory stays flat apart from the small ragged arrays.
+    """
+
+    def __init__(self, path: str | Path, with_skin: bool = False):
+        self.path = Path(path)
+        self.with_skin = with_skin
+        parent = self.path.parent if self.path.parent.is_dir() else None
+        self._hog = tempfile.TemporaryFile(prefix=".features-hog-", dir=parent)
+        self._frames: list[FrameFeatures] = []
+
+    def add(self, frame: FrameFeatures) -> None:
+        hog = np.ascontiguousarray(frame.hog, np.float32)
+        if hog.shape != (HOG_GRID, HOG_GRID, HOG_BINS):
+            raise ValueError(f"hog must be ({HOG_GRID}, {HOG_GRID}, {HOG_BINS}), got {hog.shape}")
+        self._hog.write(hog.tobytes())
+        if self.with_skin and frame.skin_xy is None:
+            raise ValueError("this writer stores skin blobs, and a frame has none")
+        small = FrameFeatures(**{**frame.__dict__, "hog": _NO_HOG})
+        self._frames.append(small)
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    def write(self, frame_size: tuple[int, int], fps: float, config: dict) -> FeatureSet:
+        """Write the file atomically; returns the features (their hog mapped from scratch)."""
+        features = FeatureSet.from_frames(self._frames, frame_size, fps, config)
+        self._hog.flush()
+        if self._frames:
+            features.hog = np.memmap(
+                self._hog, np.float32, "r", shape=(len(self._frames), HOG_GRID, HOG_GRID, HOG_BINS)
+            )
+        write_features(self.path, features)
+        return features
+
+    def close(self) -> None:
+        self._hog.close()
+
+    def __enter__(self) -> "FeatureWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+_NO_HOG = np.zeros((HOG_GRID, HOG_GRID, HOG_BINS), np.float32)
 
 
 def read_features(path: str | Path) -> FeatureSet:

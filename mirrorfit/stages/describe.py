@@ -10,7 +10,7 @@ from mirrorfit.describe.frame import frame_features
 from mirrorfit.describe.skin import SkinClassifier
 from mirrorfit.describe.stream import read_masks_ahead
 from mirrorfit.errors import InputError
-from mirrorfit.io.features import FeatureSet, write_features
+from mirrorfit.io.features import FeatureWriter
 from mirrorfit.io.masks import mask_indices
 from mirrorfit.io.video import read_frames, video_fps
 from mirrorfit.progress import Progress, no_progress
@@ -80,7 +80,8 @@ def run(
     clock = time.perf_counter()
     source = read_frames(video)
     mask_stream = read_masks_ahead(masks, range(start, start + total), config.mask_threads)
-    described, no_person = [], []
+    writer = FeatureWriter(out, with_skin=skin is not None)
+    no_person = []
     frame_size = None
     n_video = 0
     try:
@@ -103,28 +104,31 @@ def run(
             features = frame_features(rgb, mask, config, skin)
             if not features.has_person:
                 no_person.append(index)
-            described.append(features)
-            progress(len(described), total, "describe")
+            writer.add(features)
+            progress(len(writer), total, "describe")
+        n_done = len(writer)
+        if n_done < total:
+            if stop is not None:
+                raise InputError(
+                    video, f"the video has {n_video} frames, fewer than --frames {start}:{stop}"
+                )
+            raise InputError(
+                masks, f"{n_masks} masks, but the video has {n_video} frames ({video})"
+            )
+        if len(no_person) == n_done:
+            raise InputError(masks, f"no person in any of the {n_done} frames' masks")
+        config_dict = to_dict(config)
+        config_dict["frames"] = [start, start + total]
+        written = writer.write(frame_size, fps, config_dict)
     finally:
         mask_stream.close()
         source.close()
-    if len(described) < total:
-        if stop is not None:
-            raise InputError(
-                video, f"the video has {n_video} frames, fewer than --frames {start}:{stop}"
-            )
-        raise InputError(masks, f"{n_masks} masks, but the video has {n_video} frames ({video})")
-    if len(no_person) == len(described):
-        raise InputError(masks, f"no person in any of the {len(described)} frames' masks")
-    config_dict = to_dict(config)
-    config_dict["frames"] = [start, start + total]
-    feature_set = FeatureSet.from_frames(described, frame_size, fps, config_dict)
-    write_features(out, feature_set)
+        writer.close()
     return DescribeReport(
         out=out,
-        n_frames=len(described),
+        n_frames=n_done,
         first_frame=start,
         no_person=no_person,
-        n_markers=len(feature_set.marker_class),
+        n_markers=len(written.marker_class),
         seconds=time.perf_counter() - clock,
     )
