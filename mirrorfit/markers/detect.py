@@ -86,12 +86,11 @@ def marker_class_image(
     """(H, W) uint8: 1 + class where a pixel inside `mask` has a marker's colour, else 0;
     and the (H, W) uint8 saturation."""
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL)
-    hue, sat, val = cv2.split(hsv)
-    classes = cv2.LUT(hue, hue_class_lut(config))
-    keep = (sat >= round(255 * config.min_saturation)) & (val >= round(255 * config.min_value))
-    keep &= mask > 0
-    classes[~keep] = 0
-    return classes, sat
+    low = (0, round(255 * config.min_saturation), round(255 * config.min_value))
+    keep = cv2.bitwise_and(cv2.inRange(hsv, low, (255, 255, 255)), mask)
+    classes = cv2.LUT(cv2.extractChannel(hsv, 0), hue_class_lut(config))
+    classes = cv2.bitwise_and(classes, classes, mask=keep)
+    return classes, cv2.extractChannel(hsv, 1)
 
 
 def detect_markers(
@@ -106,6 +105,9 @@ def detect_markers(
     Pass the crop around the person for speed with `offset` = the crop's (x0, y0) in the
     frame; `person_area` (pixels) sets the size filter (default: the mask's own area).
     """
+    mask = np.asarray(mask)
+    if mask.dtype != np.uint8:
+        mask = (mask > 0).view(np.uint8)
     if config.erode_mask_px:
         k = 2 * config.erode_mask_px + 1
         mask = cv2.erode(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
