@@ -62,6 +62,16 @@ def test_every_square_is_found_once_in_place_with_its_class(brightness, gradient
     assert np.allclose(markers.area, 144, atol=4)
 
 
+def test_downsampled_detection_finds_the_same_squares_in_frame_pixels():
+    image, mask, centres, classes = suit_image(0.7, 0.3)
+    config = MarkerConfig(downsample=2, downsample_above_px=0)
+    markers = detect_markers(image, mask, config)
+    assert len(markers) == len(centres)
+    nearest, distance = match(markers.xy, centres)
+    assert distance.max() < 0.6 and (markers.hue_class == classes[nearest]).all()
+    assert np.allclose(markers.area, 144, atol=25)  # squares straddle 2x2 blocks
+
+
 def test_crop_offset_gives_frame_coordinates():
     image, mask, centres, classes = suit_image()
     x0, y0 = 40, 20

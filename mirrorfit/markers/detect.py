@@ -31,6 +31,10 @@ class MarkerConfig:
     min_area_fraction: float = 1.5e-4  # ...or this share of the silhouette's area, if larger
     max_area_fraction: float = 0.03  # larger blobs are not one square
     erode_mask_px: int = 0  # shrink the person mask first (for segmentation's ragged edges)
+    # Look at every pixel (1), or average k x k blocks first when the box is taller than
+    # downsample_above_px (H.264 keeps colour at half resolution anyway).
+    downsample: int = 1
+    downsample_above_px: int = 600
 
     def validate(self) -> None:
         if not 0 < self.hue_tolerance_deg <= 45:
@@ -45,6 +49,8 @@ class MarkerConfig:
             )
         if self.erode_mask_px < 0:
             raise ConfigError("markers.erode_mask_px must not be negative")
+        if not 1 <= self.downsample <= 4 or self.downsample_above_px < 0:
+            raise ConfigError("markers.downsample must be within 1..4, downsample_above_px >= 0")
 
 
 @dataclass
@@ -117,6 +123,14 @@ def detect_markers(
         return Markers.empty()
     min_area = max(config.min_area_px, config.min_area_fraction * person_area)
     max_area = config.max_area_fraction * person_area
+    k = config.downsample if mask.shape[0] > config.downsample_above_px else 1
+    if k > 1:
+        height, width = (mask.shape[0] // k) * k, (mask.shape[1] // k) * k
+        shrink = dict(fx=1.0 / k, fy=1.0 / k, interpolation=cv2.INTER_AREA)
+        rgb = cv2.resize(rgb[:height, :width], None, **shrink)
+        mask = cv2.resize(mask[:height, :width], None, **shrink)
+        mask = cv2.threshold(mask, 127, 255, cv2.THRESH_BINARY)[1]
+        min_area, max_area = min_area / k**2, max_area / k**2
     classes, sat = marker_class_image(rgb, mask, config)
     # One labelling of all marker pixels (OpenCV's labelling without stats is several times
     # faster than with), then one group per (component, class): squares of two colours that
@@ -138,5 +152,8 @@ def detect_markers(
     saturated = sum_sat >= (255 * config.min_blob_saturation) * area
     groups = np.flatnonzero((area >= min_area) & (area <= max_area) & saturated)
     area = area[groups]
-    xy = np.stack([sum_x[groups], sum_y[groups]], axis=1) / area[:, None] + np.asarray(offset)
+    xy = np.stack([sum_x[groups], sum_y[groups]], axis=1) / area[:, None]
+    if k > 1:  # block j covers pixels j k .. j k + k - 1
+        xy, area = xy * k + (k - 1) / 2, area * k**2
+    xy += np.asarray(offset)
     return Markers(xy.astype(np.float32), (groups % 3).astype(np.int8), area.astype(np.float32))
