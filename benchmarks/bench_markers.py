@@ -17,7 +17,7 @@ are 1.75 sides apart, centre to centre). Reported:
 
 --skin-train fits the skin classifier on pixels sampled from the given clips' skin/ truth
 (train-split clips), then scores the skin blobs on CLIPDIR's frames against their skin/
-masks: pixel precision/recall of the classifier inside the person's box, the share of blobs
+masks: pixel precision/recall of the classifier inside the person's mask, the share of blobs
 whose centroid lies on truth skin (within 3 px), and the share of truth skin regions of
 >= 0.5 % of the person's area (head, hands, feet) that hold a blob centroid.
 --profile gives describe's cost per part and frame (best of 5 runs of each frame: the
@@ -123,7 +123,7 @@ def fit_skin(clips, frames_step=5, per_frame=4000, seed=0) -> SkinClassifier:
 
 def bench_skin(clip: Path, model: SkinClassifier, config, frames):
     start, stop = frames
-    pix = np.zeros(3, np.int64)  # predicted & truth, predicted, truth (inside the box)
+    pix = np.zeros(3, np.int64)  # predicted & truth, predicted, truth (inside the mask)
     blobs = np.zeros(4, np.int64)  # blobs, blobs on skin, truth regions, regions found
     for index, rgb in enumerate(read_frames(clip / "video.mp4")):
         if index < start or (stop is not None and index >= stop):
@@ -134,8 +134,9 @@ def bench_skin(clip: Path, model: SkinClassifier, config, frames):
         if w == 0:
             continue
         box = (slice(y0, y0 + h), slice(x0, x0 + w))
-        predicted = model.predict(rgb[box])
-        on = truth[box] > 0
+        person = mask[box] > 0
+        predicted = model.predict(rgb[box]) & person
+        on = (truth[box] > 0) & person
         pix += [(predicted & on).sum(), predicted.sum(), on.sum()]
         xy, _ = detect_skin_blobs(rgb, mask, model, config.skin)
         near = cv2.dilate(truth, np.ones((7, 7), np.uint8))

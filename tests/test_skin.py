@@ -103,6 +103,20 @@ def test_blobs_are_the_head_and_hands_inside_the_dilated_mask():
     assert area3[0] == pytest.approx(9 * area[0], rel=0.15)
 
 
+def test_a_skin_like_room_around_the_person_gives_no_blobs_of_its_own():
+    rng = np.random.default_rng(5)
+    image, mask, truth = scene(rng)
+    image[mask == 0] = [150, 105, 85]  # a wall of the skin's own colour all round
+    rgb, is_skin = training_set(rng)
+    model = SkinClassifier().fit(rgb, is_skin)
+    xy, area = detect_skin_blobs(image, mask, model, SkinConfig(dilate_fraction=0.05))
+    # the dilated ring is all 'skin' and joins head and hands to the wall; their parts
+    # inside the mask are found all the same, and the ring itself is no blob
+    assert len(xy) == 3
+    order = np.argsort(xy[:, 0])
+    np.testing.assert_allclose(xy[order], [[66, 150], [100, 25], [134, 150]], atol=3)
+
+
 def test_sampled_pixels_are_half_skin_with_the_right_labels():
     rng = np.random.default_rng(4)
     image, mask, truth = scene(rng)

@@ -204,6 +204,9 @@ class SkinConfig:
     dilate_fraction: float = 0.03  # the person mask grows by this share of the box height
     open_px: int = 1  # opening radius at the working scale (drops speckle)
     min_area_fraction: float = 0.002  # of the person's area: smaller blobs are dropped
+    # Blobs mostly outside the (undilated) mask are the room's skin-like colours caught in
+    # the dilated ring; a head the mask missed in part still lies mostly inside.
+    min_inside_fraction: float = 0.5
     max_blobs: int = 8  # the largest ones are kept (head, hands, feet and spares)
 
     def validate(self) -> None:
@@ -213,6 +216,8 @@ class SkinConfig:
             raise ConfigError("skin.dilate_fraction must be within 0..0.5, open_px >= 0")
         if not 0 <= self.min_area_fraction < 1 or self.max_blobs < 1:
             raise ConfigError("skin.min_area_fraction must be within [0, 1), max_blobs >= 1")
+        if not 0 <= self.min_inside_fraction <= 1:
+            raise ConfigError("skin.min_inside_fraction must be within [0, 1]")
 
 
 def detect_skin_blobs(
@@ -254,17 +259,41 @@ def detect_skin_blobs(
     if person_area == 0:
         return empty
     grow = round(config.dilate_fraction * bh * scale)
+    near = person
     if grow > 0:
-        person = cv2.dilate(person, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8))
+        near = cv2.dilate(person, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8))
     skin = classifier.skin_table()[_bin_index(rgb, classifier.bins)]
-    skin = cv2.bitwise_and(skin, person)
+    skin = cv2.bitwise_and(skin, near)
     if config.open_px:
         k = 2 * config.open_px + 1
         skin = cv2.morphologyEx(skin, cv2.MORPH_OPEN, np.ones((k, k), np.uint8))
-    n, _, stats, centroids = cv2.connectedComponentsWithStats(skin, connectivity=8)
-    area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
-    keep = np.flatnonzero(area >= max(1.0, config.min_area_fraction * person_area))
-    keep = keep[np.argsort(-area[keep], kind="stable")][: config.max_blobs]
+    min_area = max(1.0, config.min_area_fraction * person_area)
+    area, xy = _blobs(skin, person, min_area, config.min_inside_fraction, second_chance=True)
+    order = np.argsort(-area, kind="stable")[: config.max_blobs]
     # Centroids back to frame pixels: working pixel j is frame pixel j * factor + factor // 2.
-    xy = centroids[1:][keep] * factor + factor // 2 + np.array([cx0, cy0])
-    return xy.astype(np.float32), (area[keep] / scale**2).astype(np.float32)
+    xy = xy[order] * factor + factor // 2 + np.array([cx0, cy0])
+    return xy.astype(np.float32), (area[order] / scale**2).astype(np.float32)
+
+
+def _blobs(
+    skin: np.ndarray, person: np.ndarray, min_area: float, min_inside: float, second_chance: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """(areas (k,), centroids (k, 2)) of the skin components big enough and mostly inside
+    `person`. A component mostly outside it (a skin part joined to the room's skin-like
+    colours in the dilated ring) gets a second chance as its part inside `person` alone."""
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats(skin, connectivity=8)
+    area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
+    inside = np.bincount(labels[person > 0], minlength=n)[1:]
+    big = area >= min_area
+    mostly_inside = inside >= min_inside * area
+    keep = big & mostly_inside
+    areas, xys = [area[keep]], [centroids[1:][keep]]
+    retry = np.flatnonzero(big & ~mostly_inside & (inside >= min_area)) + 1
+    if second_chance and len(retry):
+        part = np.isin(labels, retry) & (person > 0)
+        more_area, more_xy = _blobs(
+            part.view(np.uint8), person, min_area, min_inside, second_chance=False
+        )
+        areas.append(more_area)
+        xys.append(more_xy)
+    return np.concatenate(areas), np.concatenate(xys).reshape(-1, 2)
