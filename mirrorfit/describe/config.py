@@ -14,7 +14,7 @@ class PersonConfig:
 
     min_area_fraction: float = 0.001  # of the frame: a smaller silhouette is no person
     min_area_px: int = 50  # and never fewer pixels than this
-    keep_fraction: float = 0.05  # mask components smaller than this share of the largest
+    keep_fraction: float = 0.02  # mask components smaller than this share of the largest
     # are stray (segmentation noise) and stay out of the box
 
     def validate(self) -> None:
