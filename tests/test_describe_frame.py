@@ -28,7 +28,7 @@ def test_contour_samples_run_evenly_along_the_largest_component():
     assert (contour[:, 0] >= 200).all() and (contour[:, 0] <= 299).all()
     step = np.linalg.norm(np.diff(np.vstack([contour, contour[:1]]), axis=0), axis=1)
     spacing = 2 * (99 + 299) / 100  # the perimeter / 100
-    assert np.median(step) == np.float32(spacing) or abs(np.median(step) - spacing) < 1e-3
+    assert abs(np.median(step) - spacing) < 1e-3
     assert (step > spacing / np.sqrt(2) - 1e-3).all()  # a chord across a corner at the least
 
 
