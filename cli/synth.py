@@ -19,7 +19,13 @@ DEFAULTS = SynthConfig()
     "camera.json and meta.json in DIR."
 )
 @click.option(
-    "--motion", required=True, type=click.Path(dir_okay=False), help="BVH motion to render."
+    "--motion",
+    "motions",
+    required=True,
+    multiple=True,
+    type=click.Path(dir_okay=False),
+    help="BVH motion to render; give it again to render several one after another (same "
+    "skeleton). Each is split where it jumps (a cut) and re-centred per piece.",
 )
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder DIR.")
 @click.option(
@@ -35,7 +41,7 @@ DEFAULTS = SynthConfig()
     "--frames",
     default=None,
     show_default=DEFAULTS.frames,
-    help="Source frames A:B of the BVH (B excluded; either may be left out).",
+    help="Source frames A:B of each BVH (B excluded; either may be left out).",
 )
 @click.option(
     "--background",
@@ -53,7 +59,7 @@ DEFAULTS = SynthConfig()
 )
 @common_options
 @reports_errors
-def command(motion, out, fps, size, frames, background, root, seed, config_path, quiet, debug):
+def command(motions, out, fps, size, frames, background, root, seed, config_path, quiet, debug):
     overrides = {
         "fps": fps,
         "size": None if size is None else parse_size(size),
@@ -66,7 +72,7 @@ def command(motion, out, fps, size, frames, background, root, seed, config_path,
     from mirrorfit.stages import synth as stage  # the renderer's imports load only when needed
 
     with ProgressBar(quiet) as bar:
-        result = stage.run(motion, out, config, progress=bar)
+        result = stage.run(list(motions), out, config, progress=bar)
     if not quiet:
         total = result.seconds.get("total", 0.0)
         rate = result.n_frames / total if total > 0 else 0.0

@@ -31,8 +31,9 @@ from mirrorfit.io.video import VideoWriter
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.render import FrameLook, SuitRenderer, renderer_name
 from mirrorfit.render.suit_renderer import SuitPattern
+from mirrorfit.skeleton.cuts import find_cuts, split_at
 from mirrorfit.skeleton.kinematics import end_site_positions, forward_kinematics
-from mirrorfit.skeleton.model import Motion
+from mirrorfit.skeleton.model import POSITION_CHANNELS, Motion, Skeleton
 from mirrorfit.skeleton.resample import resample
 from mirrorfit.skeleton.roles import find_roles, require_roles
 from mirrorfit.synth.background import (
@@ -45,8 +46,9 @@ from mirrorfit.synth.background import (
 )
 from mirrorfit.synth.camera_fit import facing_direction, fit_camera
 from mirrorfit.synth.config import SynthConfig, parse_frames
+from mirrorfit.synth.framing import frame_subject
 from mirrorfit.synth.lighting import LightSchedule, make_light
-from mirrorfit.synth.root import remove_horizontal_drift
+from mirrorfit.synth.root import remove_horizontal_drift, shift_root
 from mirrorfit.synth.suit import make_suit_pattern, pattern_summary
 from mirrorfit.synth.truth import MarkerTruthWriter
 
@@ -77,12 +79,76 @@ def select_frames(motion: Motion, frames: str, source: str) -> tuple[Motion, int
     return motion.slice(start, stop), start, stop
 
 
-def prepare_motion(motion: Motion, config: SynthConfig, hips: int) -> Motion:
+@dataclass
+class SourcePiece:
+    """A motion to render (already cut to the wanted source frames) and where it came from."""
+
+    motion: Motion
+    source: str = "<motion>"
+    first_frame: int = 0  # its first frame's index in the source BVH
+
+
+@dataclass
+class Segment:
+    """A stretch of the video rendered from one piece of a source without a cut."""
+
+    source: str
+    source_frames: tuple[int, int]  # in the source BVH (end excluded)
+    frames: tuple[int, int]  # in the video (end excluded)
+
+    def to_dict(self) -> dict:
+        return {
+            "source": self.source,
+            "source_frames": list(self.source_frames),
+            "frames": list(self.frames),
+        }
+
+
+def check_same_skeleton(first: Skeleton, other: Skeleton, source: str) -> None:
+    """Joined motions share one skeleton: the same joints, parents and channels, and the same
+    bone lengths where a joint has no position channels to carry its own."""
+    if other.names != first.names or not np.array_equal(other.parents, first.parents):
+        raise InputError(
+            source, "its skeleton (joints or hierarchy) differs from the first motion's"
+        )
+    if other.channels != first.channels:
+        raise InputError(source, "its channel layout differs from the first motion's")
+    size = float(np.abs(first.offsets).sum(axis=1).max()) or 1.0
+    fixed = [j for j, c in enumerate(first.channels) if not any(n in POSITION_CHANNELS for n in c)]
+    if fixed and np.abs(other.offsets[fixed] - first.offsets[fixed]).max() > 0.01 * size:
+        raise InputError(source, "its bone lengths differ from the first motion's")
+
+
+def prepare_segment(motion: Motion, config: SynthConfig, hips: int) -> Motion:
     """Resampled to the video rate, with the horizontal drift removed for --root center."""
     motion = resample(motion, config.fps)
     if config.root == "center":
         motion = remove_horizontal_drift(motion, hips, config.root_smoothing_s)
     return motion
+
+
+def join_pieces(
+    pieces: list[SourcePiece], config: SynthConfig, hips: int, unit_cm: float
+) -> tuple[Motion, list[Segment]]:
+    """Split each piece at its cuts, prepare every part alone and join them in order."""
+    skeleton = pieces[0].motion.skeleton
+    parts, segments, done = [], [], 0
+    for piece in pieces:
+        check_same_skeleton(skeleton, piece.motion.skeleton, piece.source)
+        cuts = find_cuts(piece.motion, hips, unit_cm, config.cuts) if config.split_cuts else []
+        for a, b in split_at(piece.motion, np.asarray(cuts, dtype=np.int64)):
+            part = prepare_segment(piece.motion.slice(a, b), config, hips)
+            source_frames = (piece.first_frame + a, piece.first_frame + b)
+            segments.append(Segment(piece.source, source_frames, (done, done + part.n_frames)))
+            parts.append(part.values)
+            done += part.n_frames
+    return Motion(skeleton, np.concatenate(parts), 1.0 / config.fps), segments
+
+
+def prepare_motion(motion: Motion, config: SynthConfig, hips: int) -> Motion:
+    """One motion as synth renders it (cut, resampled, drift removed), before the framing."""
+    unit_cm = guess_unit_cm(motion.skeleton)
+    return join_pieces([SourcePiece(motion)], config, hips, unit_cm)[0]
 
 
 # Directions whose extremes summarise a frame's surface for the camera fit (a 26-DOP).
@@ -99,16 +165,16 @@ _DOP = np.array(
 VIEW_VERTICES = 1500  # body vertices skinned per frame to find its extremes
 
 
-def view_points(motion: Motion, body) -> np.ndarray:
-    """(N, 3) points the camera must keep in view: per frame, the skinned body's extremes in 26
-    directions (from a subset of its vertices) plus its joints and end sites."""
+def surface_extremes(motion: Motion, body, chunk: int = 64) -> np.ndarray:
+    """(F, 26, 3): per frame, the skinned body's extremes in 26 directions (from a subset of
+    its vertices)."""
     stride = max(1, len(body.vertices) // VIEW_VERTICES)
     verts = np.asarray(body.vertices[::stride], dtype=np.float64)
     joints = body.skin_joints[::stride]
     weights = np.asarray(body.skin_weights[::stride], dtype=np.float64)
-    chunks = []
-    for start in range(0, motion.n_frames, 64):
-        values = motion.values[start : start + 64]
+    out = np.empty((motion.n_frames, len(_DOP), 3))
+    for start in range(0, motion.n_frames, chunk):
+        values = motion.values[start : start + chunk]
         pos, rot = forward_kinematics(motion.skeleton, values)
         mats = skinning_matrices(body, pos, rot).astype(np.float64)
         skinned = np.zeros((len(values), len(verts), 3))
@@ -117,10 +183,17 @@ def view_points(motion: Motion, body) -> np.ndarray:
             moved = np.einsum("fnab,nb->fna", m[..., :3, :3], verts) + m[..., :3, 3]
             skinned += weights[None, :, k, None] * moved
         extreme = np.argmax(skinned @ _DOP.T, axis=1)  # (f, 26)
-        hull = np.take_along_axis(skinned, extreme[..., None], axis=1)
-        ends = [e[:, None] for e in end_site_positions(motion.skeleton, pos, rot).values()]
-        chunks.append(np.concatenate([hull, pos, *ends], axis=1).reshape(-1, 3))
-    return np.concatenate(chunks)
+        out[start : start + len(values)] = np.take_along_axis(skinned, extreme[..., None], axis=1)
+    return out
+
+
+def view_points(motion: Motion, body) -> np.ndarray:
+    """(N, 3) points the camera must keep in view: per frame, the skinned body's extremes in 26
+    directions plus its joints and end sites."""
+    hull = surface_extremes(motion, body)
+    pos, rot = forward_kinematics(motion.skeleton, motion.values)
+    ends = [e[:, None] for e in end_site_positions(motion.skeleton, pos, rot).values()]
+    return np.concatenate([hull, pos, *ends], axis=1).reshape(-1, 3)
 
 
 def _versions(ctx_name: str) -> dict:
@@ -137,7 +210,7 @@ def _versions(ctx_name: str) -> dict:
 class Clip:
     """Everything fixed for one clip before its frames are rendered."""
 
-    motion: Motion  # as rendered: resampled, drift removed for --root center
+    motion: Motion  # as rendered: resampled, drift removed and framed for --root center
     source_fps: float
     unit_cm: float
     body: object  # mirrorfit.body.BodyModel
@@ -148,16 +221,21 @@ class Clip:
     objects: MovingObjects | None
     flicker: Flicker
     noise_seed: int
+    segments: list[Segment] = field(default_factory=list)
+    planned_share: np.ndarray | None = None  # (F,) the framing's planned height share
 
 
-def plan_clip(motion: Motion, config: SynthConfig) -> Clip:
-    """Resample the motion and make every per-clip random choice (seeded by config.seed)."""
-    skeleton = motion.skeleton
+def plan_clip(pieces: Motion | list[SourcePiece], config: SynthConfig) -> Clip:
+    """Join and prepare the motions, fit the camera and make every per-clip random choice
+    (seeded by config.seed). Renders nothing."""
+    if isinstance(pieces, Motion):
+        pieces = [SourcePiece(pieces)]
+    skeleton = pieces[0].motion.skeleton
     roles = find_roles(skeleton, config.body.roles)
     require_roles(roles, ("hips",), "synth")
-    source_fps = motion.fps
-    motion = prepare_motion(motion, config, roles["hips"])
+    source_fps = pieces[0].motion.fps
     unit_cm = guess_unit_cm(skeleton)
+    motion, segments = join_pieces(pieces, config, roles["hips"], unit_cm)
 
     seeds = np.random.SeedSequence(config.seed)
     rng_suit, rng_camera, rng_light, rng_room, rng_objects, rng_flicker = (
@@ -166,9 +244,26 @@ def plan_clip(motion: Motion, config: SynthConfig) -> Clip:
     body = build_body(skeleton, config.body, reference_values=motion.values[0], unit_cm=unit_cm)
     first_pos, _ = forward_kinematics(skeleton, motion.values[:1])
     forward = facing_direction(first_pos[0], roles)
-    camera = fit_camera(
-        view_points(motion, body), forward, config.camera, config.size, unit_cm, rng_camera
-    )
+    planned = None
+    if config.root == "center":
+        framing = frame_subject(
+            surface_extremes(motion, body),
+            [s.frames for s in segments],
+            forward,
+            config.camera,
+            config.size,
+            unit_cm,
+            config.fps,
+            config.root_smoothing_s,
+            rng_camera,
+        )
+        motion = shift_root(motion, roles["hips"], framing.shift)
+        camera, planned = framing.camera, framing.predicted_share
+        first_pos, _ = forward_kinematics(skeleton, motion.values[:1])
+    else:
+        camera = fit_camera(
+            view_points(motion, body), forward, config.camera, config.size, unit_cm, rng_camera
+        )
     light = make_light(camera.center - first_pos[0, roles["hips"]], config.light, rng_light)
     pattern = make_suit_pattern(
         body.corner_uv_cm, body.face_chart, body.n_charts, config.suit, rng_suit
@@ -194,6 +289,8 @@ def plan_clip(motion: Motion, config: SynthConfig) -> Clip:
         objects=objects,
         flicker=flicker,
         noise_seed=int(seeds.generate_state(1)[0]),
+        segments=segments,
+        planned_share=planned,
     )
 
 
@@ -279,23 +376,34 @@ def render_frames(
     return gl_name
 
 
-def clip_meta(clip: Clip, config: SynthConfig, source: str, source_frames, gl_name: str) -> dict:
+def clip_meta(clip: Clip, config: SynthConfig, pieces: list[SourcePiece], gl_name: str) -> dict:
     skeleton = clip.motion.skeleton
     body = clip.body
+    first = pieces[0]
+    share = clip.planned_share
     return {
         "format": META_FORMAT,
         "format_version": META_FORMAT_VERSION,
         "versions": _versions(gl_name),
         "seed": config.seed,
         "config": to_dict(config),
-        "source_motion": str(source),
-        "source_frames": list(source_frames) if source_frames else None,
+        "source_motion": first.source,  # the first motion; `segments` lists them all
+        "source_frames": [first.first_frame, first.first_frame + first.motion.n_frames],
+        "source_motions": [p.source for p in pieces],
+        "segments": [s.to_dict() for s in clip.segments],
         "source_fps": clip.source_fps,
         "fps": config.fps,
         "n_frames": clip.motion.n_frames,
         "size": list(config.size),
         "background": config.background,
         "root": config.root,
+        "planned_height_share": None
+        if share is None
+        else {
+            "min": float(share.min()),
+            "median": float(np.median(share)),
+            "max": float(share.max()),
+        },
         "unit_cm": clip.unit_cm,
         "noise_seed": clip.noise_seed,
         "light": clip.light.to_dict(),
@@ -312,39 +420,54 @@ def clip_meta(clip: Clip, config: SynthConfig, source: str, source_frames, gl_na
 
 
 def synthesize(
-    motion: Motion,
+    pieces: Motion | list[SourcePiece],
     out: str | Path,
     config: SynthConfig | None = None,
     progress: Progress = no_progress,
-    source: str = "<motion>",
-    source_frames: tuple[int, int] | None = None,
 ) -> SynthResult:
-    """Render `motion` (already cut to the wanted source frames) into the folder `out`."""
+    """Render the motions (each already cut to its wanted source frames) one after another
+    into the folder `out`."""
     config = config or SynthConfig()
     config.validate()
+    if isinstance(pieces, Motion):
+        pieces = [SourcePiece(pieces)]
     seconds: dict[str, float] = {}
     t_start = time.perf_counter()
     with atomic_dir(out) as tmp:  # fails at once on an unwritable output
-        clip = plan_clip(motion, config)
+        clip = plan_clip(pieces, config)
         seconds["setup"] = time.perf_counter() - t_start
         gl_name = render_frames(clip, tmp, config, progress, seconds)
         write_bvh(tmp / "pose.bvh", clip.motion)
         write_camera(tmp / "camera.json", clip.camera)
-        meta = clip_meta(clip, config, source, source_frames, gl_name)
+        meta = clip_meta(clip, config, pieces, gl_name)
         (tmp / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
     seconds["total"] = time.perf_counter() - t_start
     return SynthResult(Path(out), clip.motion.n_frames, clip.camera, seconds)
 
 
+def read_pieces(motion_paths, config: SynthConfig) -> list[SourcePiece]:
+    """Each BVH with `config.frames` (source frames A:B of every file) selected."""
+    if isinstance(motion_paths, (str, Path)):
+        motion_paths = [motion_paths]
+    if not motion_paths:
+        raise ConfigError("synth needs at least one --motion")
+    pieces = []
+    for path in motion_paths:
+        motion, start, _ = select_frames(read_bvh(path), config.frames, str(path))
+        if pieces:
+            check_same_skeleton(pieces[0].motion.skeleton, motion.skeleton, str(path))
+        pieces.append(SourcePiece(motion, str(path), start))
+    return pieces
+
+
 def run(
-    motion_path: str | Path,
+    motion_paths: str | Path | list[str | Path],
     out: str | Path,
     config: SynthConfig | None = None,
     progress: Progress = no_progress,
 ) -> SynthResult:
-    """Read the BVH, select `config.frames`, and render the clip into the folder `out`."""
+    """Read the BVHs, select `config.frames` of each, and render them one after another (each
+    split at its cuts) as one clip into the folder `out`."""
     config = config or SynthConfig()
     config.validate()
-    motion = read_bvh(motion_path)
-    motion, start, stop = select_frames(motion, config.frames, str(motion_path))
-    return synthesize(motion, out, config, progress, str(motion_path), (start, stop))
+    return synthesize(read_pieces(motion_paths, config), out, config, progress)

@@ -11,6 +11,7 @@ from pathlib import Path
 from mirrorfit.body import BodyConfig
 from mirrorfit.config import from_dict, read_toml
 from mirrorfit.errors import ConfigError
+from mirrorfit.skeleton.cuts import CutConfig
 
 BACKGROUNDS = ("dynamic", "static", "plain")
 ROOT_MODES = ("center", "keep")
@@ -53,8 +54,12 @@ class CameraConfig:
 
     hfov_deg: float = 50.0  # horizontal field of view
     height_m: float = 1.1  # camera centre above the floor (y = 0)
-    fill: float = 0.8  # the motion's vertical extent covers at most this share of the image
-    width_fill: float = 0.9  # ... and its horizontal extent at most this share
+    # root = center: the subject's height in the image stays within [min_fill, fill] in every
+    # frame (it is moved along the camera's axis, see synth/framing.py); root = keep: the whole
+    # motion's vertical extent covers at most `fill` of the image.
+    fill: float = 0.82
+    min_fill: float = 0.63
+    width_fill: float = 0.9  # the horizontal extent covers at most this share
     margin_m: float = 0.03  # allowance around the body's surface
     azimuth_jitter_deg: float = 10.0  # random turn of the camera about the subject
     near_m: float = 0.05
@@ -65,6 +70,8 @@ class CameraConfig:
             raise ConfigError(f"camera.hfov_deg: {self.hfov_deg} is outside 5..150")
         if not (0 < self.fill <= 1 and 0 < self.width_fill <= 1):
             raise ConfigError("camera: fill and width_fill must be within (0, 1]")
+        if not 0 < self.min_fill < self.fill:
+            raise ConfigError("camera: need 0 < min_fill < fill")
         if self.margin_m < 0 or self.azimuth_jitter_deg < 0:
             raise ConfigError("camera: margin_m and azimuth_jitter_deg must not be negative")
         if not 0 < self.near_m < self.far_m:
@@ -132,6 +139,8 @@ class SynthConfig:
     preset: str = "veryfast"  # x264 preset
     root_smoothing_s: float = 1.0  # Gaussian sigma of the drift that --root center removes
     mask_threads: int = 2  # threads encoding mask PNGs beside the renderer
+    split_cuts: bool = True  # split each motion where it jumps (skeleton/cuts.py) and re-centre
+    cuts: CutConfig = field(default_factory=CutConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)
     light: LightConfig = field(default_factory=LightConfig)
     suit: SuitConfig = field(default_factory=SuitConfig)
@@ -163,7 +172,7 @@ class SynthConfig:
             raise ConfigError("root_smoothing_s must be positive")
         if not 1 <= self.mask_threads <= 16:
             raise ConfigError("mask_threads must be within 1..16")
-        for table in (self.scene, self.light, self.suit, self.camera, self.body):
+        for table in (self.cuts, self.scene, self.light, self.suit, self.camera, self.body):
             table.validate()
 
 

@@ -46,23 +46,20 @@ def local_linear_smooth(values: np.ndarray, sigma_frames: float) -> np.ndarray:
     return (s2[:, None] * t0 - s1[:, None] * t1) / det[:, None]
 
 
-def remove_horizontal_drift(motion: Motion, hips: int, sigma_s: float) -> Motion:
-    """The motion with the hips' smoothed horizontal path subtracted (sway and steps stay).
+def shift_root(motion: Motion, hips: int, shift_world: np.ndarray) -> Motion:
+    """The motion with the body translated by `shift_world` (F, 3) in each frame.
 
     The shift is made in the position channels of the joint that translates the hips,
-    expressed in that joint's parent frame, so the written BVH holds the rendered motion.
+    expressed in that joint's parent frame, so the written BVH holds the moved motion.
     """
     joint = translating_joint(motion, hips)
     if joint is None or motion.n_frames == 0:
         return Motion(motion.skeleton, motion.values.copy(), motion.frame_time)
     skeleton = motion.skeleton
-    world_pos, world_rot = forward_kinematics(skeleton, motion.values)
-    path = world_pos[:, hips].copy()
-    smooth = local_linear_smooth(path, sigma_s * motion.fps)
-    shift_world = np.zeros_like(path)
-    shift_world[:, HORIZONTAL] = -smooth[:, HORIZONTAL]
+    shift_world = np.asarray(shift_world, dtype=np.float64).reshape(motion.n_frames, 3)
     parent = int(skeleton.parents[joint])
     if parent >= 0:
+        _, world_rot = forward_kinematics(skeleton, motion.values)
         # Local translation lives in the parent's frame: local = R_parent^T world.
         shift_local = np.einsum("fba,fb->fa", world_rot[:, parent], shift_world)
     else:
@@ -73,3 +70,15 @@ def remove_horizontal_drift(motion: Motion, hips: int, sigma_s: float) -> Motion
         if name in POSITION_CHANNELS:
             values[:, start + i] += shift_local[:, POSITION_CHANNELS.index(name)]
     return Motion(skeleton, values, motion.frame_time)
+
+
+def remove_horizontal_drift(motion: Motion, hips: int, sigma_s: float) -> Motion:
+    """The motion with the hips' smoothed horizontal path subtracted (sway and steps stay)."""
+    if translating_joint(motion, hips) is None or motion.n_frames == 0:
+        return Motion(motion.skeleton, motion.values.copy(), motion.frame_time)
+    world_pos, _ = forward_kinematics(motion.skeleton, motion.values)
+    path = world_pos[:, hips]
+    smooth = local_linear_smooth(path, sigma_s * motion.fps)
+    shift_world = np.zeros_like(path)
+    shift_world[:, HORIZONTAL] = -smooth[:, HORIZONTAL]
+    return shift_root(motion, hips, shift_world)
