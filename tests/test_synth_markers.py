@@ -54,7 +54,7 @@ def test_frontal_frame_shows_sixty_markers_ten_pixels_across(tmp_path, backgroun
     frame = list(read_frames(out / "video.mp4"))[1]
     mask = read_masks(out / "masks")[1]
     ys, _ = np.nonzero(mask)
-    assert 0.7 < (ys.max() - ys.min() + 1) / 1080 <= 0.8  # about 80% of the image height
+    assert 0.75 < (ys.max() - ys.min() + 1) / 1080 <= 0.85  # framed at up to 82% of the height
     blobs = marker_components(frame, mask == 255)
     big = [b for b in blobs if min(b) >= 10]
     assert len(big) >= 60, (len(big), len(blobs))

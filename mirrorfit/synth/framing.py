@@ -92,10 +92,12 @@ def frame_subject(
     sigma = max(smoothing_s * fps, 1e-3)
 
     # The subject's vertical middle, smoothed per segment: it is lifted to the camera's height.
+    # Followed closely (a quarter of the drift's smoothing): a brief crouch seen from a camera
+    # at standing height would otherwise sit so low that it could not be shown big enough.
     middle = 0.5 * (points[..., 1].max(axis=1) + points[..., 1].min(axis=1))
     smooth_middle = np.empty(n_frames)
     for a, b in segments:
-        smooth_middle[a:b] = local_linear_smooth(middle[a:b, None], sigma)[:, 0]
+        smooth_middle[a:b] = local_linear_smooth(middle[a:b, None], sigma / 4)[:, 0]
     camera_height = float(np.median(smooth_middle))
     lift = camera_height - smooth_middle
 
