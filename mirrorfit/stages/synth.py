@@ -48,7 +48,7 @@ from mirrorfit.synth.camera_fit import facing_direction, fit_camera
 from mirrorfit.synth.config import SynthConfig, parse_frames
 from mirrorfit.synth.framing import frame_subject
 from mirrorfit.synth.lighting import LightSchedule, make_light
-from mirrorfit.synth.root import remove_horizontal_drift, shift_root
+from mirrorfit.synth.root import remove_horizontal_drift, shift_root, translating_joint
 from mirrorfit.synth.suit import make_suit_pattern, pattern_summary
 from mirrorfit.synth.truth import MarkerTruthWriter
 
@@ -245,7 +245,8 @@ def plan_clip(pieces: Motion | list[SourcePiece], config: SynthConfig) -> Clip:
     first_pos, _ = forward_kinematics(skeleton, motion.values[:1])
     forward = facing_direction(first_pos[0], roles)
     planned = None
-    if config.root == "center":
+    # The framing moves the root: a skeleton without position channels keeps the fitted camera.
+    if config.root == "center" and translating_joint(motion, roles["hips"]) is not None:
         framing = frame_subject(
             surface_extremes(motion, body),
             [s.frames for s in segments],

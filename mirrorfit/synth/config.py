@@ -50,10 +50,12 @@ class SuitConfig:
 
 @dataclass
 class CameraConfig:
-    """The synthetic camera: a pinhole in front of the subject, fitted to the whole motion."""
+    """The synthetic camera: a pinhole in front of the subject. root = center: level and still
+    at the subject's middle height, the subject framed in each frame (synth/framing.py);
+    root = keep: fitted to the whole motion."""
 
     hfov_deg: float = 50.0  # horizontal field of view
-    height_m: float = 1.1  # camera centre above the floor (y = 0)
+    height_m: float = 1.1  # root = keep: camera centre above the floor (y = 0)
     # root = center: the subject's height in the image stays within [min_fill, fill] in every
     # frame (it is moved along the camera's axis, see synth/framing.py); root = keep: the whole
     # motion's vertical extent covers at most `fill` of the image.
@@ -128,7 +130,7 @@ class LightConfig:
 class SynthConfig:
     fps: float = 25.0  # the motion is resampled to this video frame rate
     size: tuple[int, int] = (1440, 1080)  # width, height (the paper's camera)
-    frames: str = ":"  # source frames A:B (Python slice of the BVH's frames, B excluded)
+    frames: str = ":"  # source frames A:B of each BVH (Python slice of its frames, B excluded)
     background: str = "dynamic"  # dynamic | static | plain
     root: str = "center"  # center: horizontal drift removed; keep: camera fits the whole path
     seed: int = 0
