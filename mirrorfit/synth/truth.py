@@ -11,6 +11,9 @@ k // columns, column k % columns; cells no chart reaches never show (area 0 thro
 | `frame_size` | (2,) int64 | width, height |
 
 plus `format` ("mirrorfit.markers"), `format_version`, `mirrorfit_version` and `config` (JSON).
+Pixel coordinates are OpenCV's, as the camera's: pixel (column c, row r) has its centre at
+x = c, y = r. A pixel belongs to a square when its centre lies on the square (the renderer's
+surface ids, render/shaders.py), so `area_px` is the square's seen area in pixels.
 While a clip renders, the per-frame rows go to .npy memmaps in a scratch folder, so memory
 stays flat in the clip's length.
 """
