@@ -61,7 +61,7 @@ class CameraConfig:
     # motion's vertical extent covers at most `fill` of the image.
     fill: float = 0.82
     min_fill: float = 0.63
-    width_fill: float = 0.9  # the horizontal extent covers at most this share
+    width_fill: float = 0.9  # root = keep: the horizontal extent covers at most this share
     margin_m: float = 0.03  # allowance around the body's surface
     azimuth_jitter_deg: float = 10.0  # random turn of the camera about the subject
     near_m: float = 0.05
