@@ -20,7 +20,7 @@ from mirrorfit.synth.camera_fit import UP, _rotate_about_up, intrinsics, look_at
 from mirrorfit.synth.config import CameraConfig
 from mirrorfit.synth.root import local_linear_smooth
 
-VIEW_BAND = 0.96  # the body stays within this central share of the image height (and the width)
+VIEW_BAND = 0.96  # the body stays within this central share of the image height (any width)
 SMOOTH_ROUNDS = 30  # smooth-then-clip rounds of the distance curve
 BISECTION_STEPS = 40
 
