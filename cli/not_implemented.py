@@ -5,7 +5,6 @@ import click
 from cli.common import fail
 
 PENDING = {
-    "calibrate": "Calibrate a camera from a checkerboard video.",
     "train-seg": "Learn segmentation lookup tables from masked frames.",
     "segment": "Segment the person in every frame.",
     "describe": "Compute per-frame marker and gradient descriptors.",

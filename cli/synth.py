@@ -3,11 +3,14 @@
 import click
 
 from cli.common import ProgressBar, common_options, reports_errors
+from mirrorfit.errors import ConfigError
+from mirrorfit.synth.board import parse_board
 from mirrorfit.synth.config import (
     BACKGROUNDS,
     ROOT_MODES,
     SynthConfig,
     load_synth_config,
+    parse_distortion,
     parse_size,
 )
 
@@ -16,10 +19,28 @@ DEFAULTS = SynthConfig()
 
 @click.command(
     help="Render a body in a marker suit driven by a BVH: video.mp4, masks/, pose.bvh, "
-    "camera.json and meta.json in DIR."
+    "camera.json and meta.json in DIR. With --calibration-board: a checkerboard clip instead "
+    "(video.mp4, masks/, camera.json, board.npz, meta.json)."
+)
+@click.option("--motion", type=click.Path(dir_okay=False), help="BVH motion to render.")
+@click.option(
+    "--calibration-board",
+    "board",
+    default=None,
+    help="Render a calibration clip of a COLSxROWS (inner corners) checkerboard, no body.",
 )
 @click.option(
-    "--motion", required=True, type=click.Path(dir_okay=False), help="BVH motion to render."
+    "--square",
+    type=float,
+    default=0.03,
+    show_default=True,
+    help="The calibration board's square edge in metres.",
+)
+@click.option(
+    "--distortion",
+    default=None,
+    show_default="0,0",
+    help="Lens distortion K1,K2 (OpenCV) to render through; written in camera.json.",
 )
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder DIR.")
 @click.option(
@@ -53,8 +74,12 @@ DEFAULTS = SynthConfig()
 )
 @common_options
 @reports_errors
-def command(motion, out, fps, size, frames, background, root, seed, config_path, quiet, debug):
+def command(
+    motion, board, square, distortion, out, fps, size, frames, background, root,
+    seed, config_path, quiet, debug,
+):  # fmt: skip
     overrides = {
+        "distortion": None if distortion is None else parse_distortion(distortion),
         "fps": fps,
         "size": None if size is None else parse_size(size),
         "frames": frames,
@@ -63,10 +88,18 @@ def command(motion, out, fps, size, frames, background, root, seed, config_path,
         "seed": seed,
     }
     config = load_synth_config(config_path, overrides)
-    from mirrorfit.stages import synth as stage  # the renderer's imports load only when needed
+    if (motion is None) == (board is None):
+        raise ConfigError("give either --motion X.bvh or --calibration-board COLSxROWS")
+    if board is not None:
+        from mirrorfit.stages import synth_board as board_stage
 
-    with ProgressBar(quiet) as bar:
-        result = stage.run(motion, out, config, progress=bar)
+        with ProgressBar(quiet) as bar:
+            result = board_stage.run(parse_board(board), square, out, config, progress=bar)
+    else:
+        from mirrorfit.stages import synth as stage  # the renderer's imports load when needed
+
+        with ProgressBar(quiet) as bar:
+            result = stage.run(motion, out, config, progress=bar)
     if not quiet:
         total = result.seconds.get("total", 0.0)
         rate = result.n_frames / total if total > 0 else 0.0

@@ -43,6 +43,7 @@ from mirrorfit.synth.background import (
 )
 from mirrorfit.synth.camera_fit import facing_direction, fit_camera
 from mirrorfit.synth.config import SynthConfig, parse_frames
+from mirrorfit.synth.lens import make_lens
 from mirrorfit.synth.lighting import LightSchedule, make_light
 from mirrorfit.synth.root import remove_horizontal_drift
 from mirrorfit.synth.suit import make_suit_pattern, pattern_summary
@@ -166,6 +167,7 @@ def plan_clip(motion: Motion, config: SynthConfig) -> Clip:
     camera = fit_camera(
         view_points(motion, body), forward, config.camera, config.size, unit_cm, rng_camera
     )
+    camera.dist = np.array([*config.distortion, 0.0, 0.0, 0.0])
     light = make_light(camera.center - first_pos[0, roles["hips"]], config.light, rng_light)
     pattern = make_suit_pattern(
         body.corner_uv_cm, body.face_chart, body.n_charts, config.suit, rng_suit
@@ -216,11 +218,12 @@ def render_frames(
     per_m = 100.0 / clip.unit_cm
     masks_dir = folder / "masks"
     masks_dir.mkdir()
+    lens = make_lens(clip.camera)  # None for a pinhole; else render padded, remap per frame
     renderer = SuitRenderer(
         body,
-        clip.camera,
+        clip.camera if lens is None else lens.render_camera,
         clip.pattern,
-        clip.backdrop,
+        clip.backdrop if lens is None else lens.pad_image(clip.backdrop),
         config.body.skin_rgb,
         samples=config.samples,
         seed=clip.noise_seed,
@@ -254,6 +257,8 @@ def render_frames(
                 look = frame_look(clip, config, index)
                 t0 = time.perf_counter()
                 rgba = renderer.render_rgba(matrices[k], look)
+                if lens is not None:
+                    rgba = lens.remap(rgba)  # RGB and body coverage through the lens
                 t_render += time.perf_counter() - t0
                 pending.append(video_pool.submit(save_frame, rgba))
                 pending.append(mask_pool.submit(save_mask, index, rgba))

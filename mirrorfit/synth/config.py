@@ -11,6 +11,7 @@ from pathlib import Path
 from mirrorfit.body import BodyConfig
 from mirrorfit.config import from_dict, read_toml
 from mirrorfit.errors import ConfigError
+from mirrorfit.synth.board_config import BoardClipConfig
 
 BACKGROUNDS = ("dynamic", "static", "plain")
 ROOT_MODES = ("center", "keep")
@@ -132,11 +133,13 @@ class SynthConfig:
     preset: str = "veryfast"  # x264 preset
     root_smoothing_s: float = 1.0  # Gaussian sigma of the drift that --root center removes
     mask_threads: int = 2  # threads encoding mask PNGs beside the renderer
+    distortion: tuple[float, float] = (0.0, 0.0)  # lens k1, k2 (OpenCV); 0, 0 = pinhole
     scene: SceneConfig = field(default_factory=SceneConfig)
     light: LightConfig = field(default_factory=LightConfig)
     suit: SuitConfig = field(default_factory=SuitConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     body: BodyConfig = field(default_factory=BodyConfig)
+    board: BoardClipConfig = field(default_factory=BoardClipConfig)  # --calibration-board
 
     def validate(self) -> None:
         if not 0 < self.fps <= 240:
@@ -163,7 +166,11 @@ class SynthConfig:
             raise ConfigError("root_smoothing_s must be positive")
         if not 1 <= self.mask_threads <= 16:
             raise ConfigError("mask_threads must be within 1..16")
-        for table in (self.scene, self.light, self.suit, self.camera, self.body):
+        if any(not -1.0 <= k <= 1.0 for k in self.distortion):
+            raise ConfigError(
+                f"distortion k1, k2 must be within -1..1, got {list(self.distortion)}"
+            )
+        for table in (self.scene, self.light, self.suit, self.camera, self.body, self.board):
             table.validate()
 
 
@@ -188,6 +195,17 @@ def parse_size(text: str) -> tuple[int, int]:
     if not m:
         raise ConfigError(f"size must look like WIDTHxHEIGHT (e.g. 1440x1080), got {text!r}")
     return int(m.group(1)), int(m.group(2))
+
+
+def parse_distortion(text: str) -> tuple[float, float]:
+    """'K1,K2' -> (k1, k2)."""
+    try:
+        k1, k2 = (float(part) for part in text.split(","))
+    except ValueError:
+        raise ConfigError(
+            f"distortion must look like K1,K2 (e.g. -0.12,0.05), got {text!r}"
+        ) from None
+    return k1, k2
 
 
 NESTED_TABLES = ("suit", "camera", "body")
