@@ -131,6 +131,8 @@ def run(
         for probe in probes:
             printed = probe_board_size(probe)
             if printed is not None and sorted(printed) != sorted(board_size):
+                # The probe cannot tell rows from columns: name them in the user's order.
+                printed = min(printed, printed[::-1], key=lambda p: abs(p[0] - cols))
                 raise InputError(
                     source,
                     f"the clip's board has {printed[0]}x{printed[1]} inner corners, not "
