@@ -40,30 +40,43 @@ def find_corners(
 ) -> np.ndarray | None:
     """(N, 2) float32 corners at full size, refined; None when the whole board is not found.
 
-    thorough: when the quad detector fails, try the slower sector-based one too (it copes with
-    steep views; used for the origin frame, where the board lies on the floor)."""
+    thorough: when the search at `detect_width` fails, search again at full size, at twice
+    the size, then with the sector-based detector (slow; for the origin frame, where the board
+    lies on the floor, often far and steeply foreshortened)."""
     h, w = gray.shape
-    scale = min(1.0, detect_width / w)
-    small = (
-        gray
-        if scale == 1.0
-        else cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-    )
-    found, corners = cv2.findChessboardCorners(small, pattern, flags=FIND_FLAGS)
-    if not found and thorough:
+    scales = [min(1.0, detect_width / w)]
+    if thorough:  # the quad search needs a few pixels per square edge
+        scales += [s for s in (1.0, 2.0) if s > scales[0]]
+    corners = None
+    for scale in scales:
+        corners = _find_at(gray, pattern, scale)
+        if corners is not None:
+            break
+    if corners is None and thorough:
         found, corners = cv2.findChessboardCornersSB(
-            small, pattern, flags=cv2.CALIB_CB_NORMALIZE_IMAGE
+            gray, pattern, flags=cv2.CALIB_CB_NORMALIZE_IMAGE
         )
-    if not found:
+        corners = corners.reshape(-1, 1, 2).astype(np.float32) if found else None
+    if corners is None:
         return None
-    corners = corners.reshape(-1, 1, 2).astype(np.float32)
-    if scale != 1.0:
-        # Pixel centres: x_full + 0.5 = (x_small + 0.5) / scale.
-        corners = (corners + 0.5) / scale - 0.5
     spacing = _min_spacing(corners.reshape(-1, 2), pattern)
     half = int(np.clip(0.4 * spacing, 2, 11))
     corners = cv2.cornerSubPix(gray, corners, (half, half), (-1, -1), SUBPIX_CRITERIA)
     return corners.reshape(-1, 2)
+
+
+def _find_at(gray: np.ndarray, pattern: tuple[int, int], scale: float) -> np.ndarray | None:
+    """Unrefined corners (N, 1, 2) in full-size pixels, searched at `scale`; None if not found."""
+    if scale == 1.0:
+        image = gray
+    else:
+        interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC
+        image = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=interpolation)
+    found, corners = cv2.findChessboardCorners(image, pattern, flags=FIND_FLAGS)
+    if not found:
+        return None
+    # Pixel centres: x_full + 0.5 = (x_scaled + 0.5) / scale.
+    return ((corners.reshape(-1, 1, 2) + 0.5) / scale - 0.5).astype(np.float32)
 
 
 def _min_spacing(corners: np.ndarray, pattern: tuple[int, int]) -> float:

@@ -18,7 +18,7 @@ import numpy as np
 from mirrorfit.config import to_dict
 from mirrorfit.errors import ConfigError
 from mirrorfit.io.atomic import atomic_dir, atomic_file
-from mirrorfit.io.camera import write_camera
+from mirrorfit.io.camera import Camera, write_camera
 from mirrorfit.io.masks import write_mask
 from mirrorfit.io.video import VideoWriter
 from mirrorfit.progress import Progress, no_progress
@@ -63,7 +63,11 @@ def run(
     out: str | Path,
     config: SynthConfig | None = None,
     progress: Progress = no_progress,
+    camera: Camera | None = None,
 ) -> SynthResult:
+    """Render the clip into the folder `out`. camera: film through this one (e.g. a person
+    clip's, to calibrate the camera a person was filmed with) instead of placing one over the
+    floor board; its lens is kept and config.distortion ignored."""
     config = config or SynthConfig()
     config.validate()
     if not 0.001 <= square_m <= 1.0:
@@ -76,10 +80,14 @@ def run(
         np.random.default_rng(s) for s in seeds.spawn(6)
     )
     height = config.camera.height_m / WORLD_UNIT_M
-    camera = board_camera(
+    placed = board_camera(
         board, config.size, config.camera.hfov_deg, height, config.board, rng_camera, WORLD_UNIT_M
     )
-    camera.dist = np.array([*config.distortion, 0.0, 0.0, 0.0])
+    if camera is None:
+        camera = placed
+        camera.dist = np.array([*config.distortion, 0.0, 0.0, 0.0])
+    elif camera.image_size != tuple(config.size) or camera.world_unit_m != WORLD_UNIT_M:
+        raise ConfigError("the given camera must have the clip's size and centimetre units")
     lens = make_lens(camera)
     poses = board_path(board, camera, config.board, rng_path)
     corners_px, in_view = corner_truth(board, camera, poses)
