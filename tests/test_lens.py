@@ -162,3 +162,15 @@ def test_synth_refuses_a_malformed_distortion(bvh, tmp_path):
         main, ["synth", "--motion", str(bvh), "--out", str(tmp_path / "c"), "--distortion", "x"]
     )
     assert result.exit_code == 1 and "K1,K2" in result.output
+
+
+def test_label_images_keep_their_labels():
+    camera = lens_camera(-0.12, 0.05)
+    lens = make_lens(camera)
+    cw, ch = lens.render_camera.image_size
+    stripes = np.arange(cw)[None, :] // 40 % 2 * 6 * np.ones((ch, 1))
+    labels = stripes.astype(np.uint8)  # labels 0 and 6 side by side
+    observed = lens.remap_labels(labels)
+    assert observed.shape == (camera.image_size[1], camera.image_size[0])
+    assert set(np.unique(observed)) == {0, 6}  # no blended, in-between labels
+    assert len(np.unique(lens.remap(labels))) > 2  # (as bilinear remapping would give)

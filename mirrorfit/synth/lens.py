@@ -67,6 +67,12 @@ class Lens:
             image, self._map1, self._map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
         )
 
+    def remap_labels(self, labels: np.ndarray) -> np.ndarray:
+        """A label image of the render canvas (e.g. marker ids) through the lens, unblended."""
+        return cv2.remap(
+            labels, self._map1, self._map2, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
+        )
+
     def remap_mask(self, mask: np.ndarray) -> np.ndarray:
         """A 0/255 mask of the render canvas through the lens, thresholded at one half."""
         return np.where(self.remap(mask) >= 128, 255, 0).astype(np.uint8)
