@@ -227,3 +227,12 @@ def test_help_shows_the_defaults():
     text = " ".join(result.output.split())
     for option in ("--video", "--board", "--square", "--origin-frame", "--world-up", "--quiet"):
         assert option in text
+
+
+def test_synth_takes_a_motion_or_a_board(tmp_path):
+    out = tmp_path / "clip"
+    assert "either --motion" in one_error_line(invoke("synth", "--out", out))
+    both = invoke("synth", "--out", out, "--motion", "x.bvh", "--calibration-board", "9x6")
+    assert "either --motion" in one_error_line(both)
+    assert "COLSxROWS" in one_error_line(invoke("synth", "--out", out, "--calibration-board", "9"))
+    assert not out.exists()
