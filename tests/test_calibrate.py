@@ -184,14 +184,16 @@ def test_too_few_usable_views(frames, tmp_path):
     assert "only 3 usable views" in line and "at least 5" in line and not out.exists()
 
 
-def test_board_size_that_does_not_match(frames, tmp_path):
+@pytest.mark.parametrize("claimed", ["8x6", "10x6"])
+def test_board_size_that_does_not_match(frames, claimed, tmp_path):
+    """Smaller claims can find part of the board in some views; larger ones find nothing."""
     out = tmp_path / "camera.json"
-    folder = write_folder(tmp_path / "f", frames[::6])
+    folder = write_folder(tmp_path / "f", frames[::5])
     result = invoke(
-        "calibrate", "--video", folder, "--board", "8x6", "--square", "0.03", "--out", out
+        "calibrate", "--video", folder, "--board", claimed, "--square", "0.03", "--out", out
     )
     line = one_error_line(result)
-    assert "9x6 inner corners, not 8x6" in line and not out.exists()
+    assert f"9x6 inner corners, not {claimed}" in line and not out.exists()
 
 
 def test_origin_frame_without_the_board(frames, tmp_path):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mirrorfit.calibrate.detect import detect_board, probe_board_size
+from mirrorfit.calibrate.detect import detect_board, extends_beyond, probe_board_size
 from mirrorfit.calibrate.select import spread_views
 from mirrorfit.calibrate.solve import world_axes
 from mirrorfit.errors import ConfigError
@@ -46,6 +46,15 @@ def test_corner_zero_is_the_printed_one_however_the_board_is_turned(quarter_turn
     grid = found.corners.reshape(6, 9, 2)
     along, down = grid[0, 1] - grid[0, 0], grid[1, 0] - grid[0, 0]
     assert along[0] * down[1] - along[1] * down[0] > 0  # x then y turn clockwise on screen
+
+
+def test_part_of_a_larger_board_is_told_apart():
+    image = drawn_board()
+    gray = image[..., 0]
+    grid = detect_board(image, 0, (9, 6)).corners.reshape(6, 9, 2)
+    assert not extends_beyond(gray, grid.reshape(-1, 2), (9, 6))
+    for part, size in ((grid[:, :8], (8, 6)), (grid[:, 1:], (8, 6)), (grid[:5], (9, 5))):
+        assert extends_beyond(gray, np.ascontiguousarray(part).reshape(-1, 2), size)
 
 
 def test_probe_names_the_printed_size():

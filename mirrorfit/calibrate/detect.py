@@ -31,8 +31,9 @@ class Detection:
     corners: np.ndarray  # (rows * cols, 2) float64 pixels, canonical order
     edge_width_px: float  # black-to-white transition width (10 % .. 90 %)
     contrast: float  # 8-bit levels between the black and the white squares
-    usable: bool  # sharp, contrasted, away from the border
+    usable: bool  # sharp, contrasted, away from the border, not part of a larger board
     reason: str = ""  # why not usable
+    part_of_larger: bool = False  # the checker goes on past the grid: --board is too small
 
 
 def find_corners(
@@ -118,6 +119,47 @@ def canonical_order(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, i
     return grid.reshape(-1, 2)
 
 
+def extends_beyond(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, int]) -> bool:
+    """Whether the checker pattern goes on past the found grid: then the printed board is
+    larger than `pattern` and only part of it was found (a --board that does not match).
+
+    The found corners give a homography from board coordinates (in squares) to the image;
+    on each side, the row of squares one beyond the outer (partial) squares is sampled at
+    its centres. A matching board has its border (or the scene) there; a larger one goes on
+    alternating black and white in step with the grid.
+    """
+    cols, rows = pattern
+    j, i = np.mgrid[0:rows, 0:cols]
+    board = np.stack([i.ravel(), j.ravel()], axis=1).astype(np.float64)
+    H, _ = cv2.findHomography(board, np.asarray(corners, dtype=np.float64))
+    if H is None:
+        return False
+    inner = np.stack(np.mgrid[0 : rows - 1, 0 : cols - 1][::-1], -1).reshape(-1, 2) + 0.5
+    sides = [
+        np.stack([np.arange(-1, cols) + 0.5, np.full(cols + 1, -1.5)], 1),
+        np.stack([np.arange(-1, cols) + 0.5, np.full(cols + 1, rows + 0.5)], 1),
+        np.stack([np.full(rows + 1, -1.5), np.arange(-1, rows) + 0.5], 1),
+        np.stack([np.full(rows + 1, cols + 0.5), np.arange(-1, rows) + 0.5], 1),
+    ]
+    h, w = gray.shape
+
+    def contrast_at(points: np.ndarray) -> float:
+        """Mean white-expected minus black-expected grey over the points that are in view."""
+        pixels = cv2.perspectiveTransform(points.reshape(-1, 1, 2), H).reshape(-1, 2)
+        inside = np.all((pixels >= 0) & (pixels <= np.array([w - 1, h - 1])), axis=1)
+        black = ((np.floor(points[:, 0]) + np.floor(points[:, 1])) % 2 == 0)[inside]
+        if black.all() or not black.any():
+            return 0.0
+        values = _sample(gray, pixels[inside])
+        return float(values[~black].mean() - values[black].mean())
+
+    # The sign follows the found grid's parity (a part of a larger board may start on white).
+    contrast = contrast_at(inner)
+    if contrast == 0:
+        return False
+    return any(contrast_at(side) / contrast > 0.5 for side in sides)
+
+
 def judge_view(
     gray: np.ndarray,
     corners: np.ndarray,
@@ -163,7 +205,10 @@ def detect_board(
     edge, contrast, reason = judge_view(
         gray, corners, pattern, max_edge_width_px, min_contrast, border_px
     )
-    return Detection(index, corners, edge, contrast, not reason, reason)
+    larger = extends_beyond(gray, corners, pattern)
+    if larger:
+        reason = "part of a larger board"
+    return Detection(index, corners, edge, contrast, not reason, reason, larger)
 
 
 def probe_board_size(frame_rgb: np.ndarray, detect_width: int = 960) -> tuple[int, int] | None:

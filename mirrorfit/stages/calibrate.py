@@ -54,18 +54,34 @@ def frame_count_hint(source: str | Path) -> int | None:
     return int(round(fps * duration)) or None
 
 
+@dataclass
+class Scan:
+    """What one pass over the clip keeps: corners, not frames."""
+
+    usable: list[Detection]
+    origin: Detection | None  # the origin frame's detection, usable or not
+    n_found: int  # frames where the whole grid was found
+    n_larger: int  # ... of which the checker went on past the grid (--board too small)
+    n_frames: int
+    image_size: tuple[int, int]
+    probes: list[np.ndarray]  # a few small frames without a matching board, to name its size
+
+
+def _small(frame: np.ndarray) -> np.ndarray:
+    step = max(1, frame.shape[1] // 720)
+    return np.ascontiguousarray(frame[::step, ::step])
+
+
 def scan(
     source: str | Path, pattern: tuple[int, int], config: CalibrateConfig, progress: Progress
-) -> tuple[list[Detection], Detection | None, int, int, tuple[int, int], list[np.ndarray]]:
-    """(usable detections, the origin frame's detection, frames where the board was found,
-    frames read, image size, a few small frames without a board to probe its size)."""
+) -> Scan:
     total = frame_count_hint(source)
     probe_every = max(1, (total or PROBE_FRAMES) // PROBE_FRAMES)
     usable: list[Detection] = []
     origin: Detection | None = None
     probes: list[np.ndarray] = []
     image_size = None
-    n_frames = n_found = 0
+    n_frames = n_found = n_larger = 0
     for index, frame in enumerate(read_frames(source)):
         n_frames = index + 1
         size = (frame.shape[1], frame.shape[0])
@@ -93,13 +109,44 @@ def scan(
                 usable.append(found)
             if is_origin:
                 origin = found
-            if found is None and index % probe_every == 0 and len(probes) < PROBE_FRAMES:
-                step = max(1, frame.shape[1] // 720)
-                probes.append(np.ascontiguousarray(frame[::step, ::step]))
+            mismatched = found is not None and found.part_of_larger
+            n_larger += mismatched
+            if (mismatched or (found is None and index % probe_every == 0)) and len(
+                probes
+            ) < PROBE_FRAMES:
+                probes.append(_small(frame))
         progress(min(n_frames, total or n_frames), max(total or 0, n_frames), "calibrate")
     if n_frames == 0:
         raise InputError(source, "the clip has no frames")
-    return usable, origin, n_found, n_frames, image_size, probes
+    return Scan(usable, origin, n_found, n_larger, n_frames, image_size, probes)
+
+
+def check_board_size(source, found: Scan, board_size: tuple[int, int]) -> None:
+    """A clear error when the clip's board is not the --board size: none of that size found
+    (or mostly parts of a larger one) and a board of another size is seen."""
+    cols, rows = board_size
+    mostly_larger = found.n_larger > 0 and 2 * found.n_larger >= found.n_found
+    if not mostly_larger and (found.usable or found.origin is not None):
+        return
+    for probe in found.probes:
+        printed = probe_board_size(probe)
+        if printed is not None and sorted(printed) != sorted(board_size):
+            # The probe cannot tell rows from columns: name them in the user's order.
+            printed = min(printed, printed[::-1], key=lambda p: abs(p[0] - cols))
+            raise InputError(
+                source,
+                f"the clip's board has {printed[0]}x{printed[1]} inner corners, not "
+                f"{cols}x{rows} (--board counts inner corners along a row x down a column)",
+            )
+    if mostly_larger:
+        raise InputError(
+            source,
+            f"the clip's board is larger than {cols}x{rows} inner corners (--board counts inner"
+            " corners along a row x down a column)",
+        )
+    raise InputError(
+        source, f"no {cols}x{rows} checkerboard found in any of its {found.n_frames} frames"
+    )
 
 
 def run(
@@ -119,36 +166,23 @@ def run(
     board = Board(cols, rows, square_m / unit_m)
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()
-    usable, origin, n_found, n_frames, image_size, probes = scan(
-        source, board_size, config, progress
-    )
+    found = scan(source, board_size, config, progress)
     seconds["detect"] = time.perf_counter() - t0
-    if config.origin_frame >= n_frames:
+    if config.origin_frame >= found.n_frames:
         raise InputError(
-            source, f"--origin-frame {config.origin_frame} is beyond the clip ({n_frames} frames)"
+            source,
+            f"--origin-frame {config.origin_frame} is beyond the clip ({found.n_frames} frames)",
         )
-    if not usable and origin is None:
-        for probe in probes:
-            printed = probe_board_size(probe)
-            if printed is not None and sorted(printed) != sorted(board_size):
-                # The probe cannot tell rows from columns: name them in the user's order.
-                printed = min(printed, printed[::-1], key=lambda p: abs(p[0] - cols))
-                raise InputError(
-                    source,
-                    f"the clip's board has {printed[0]}x{printed[1]} inner corners, not "
-                    f"{cols}x{rows} (--board counts inner corners along a row x down a column)",
-                )
-        raise InputError(
-            source, f"no {cols}x{rows} checkerboard found in any of its {n_frames} frames"
-        )
+    check_board_size(source, found, board_size)
+    usable, origin, image_size = found.usable, found.origin, found.image_size
     if len(usable) < config.min_views:
         raise InputError(
             source,
-            f"only {len(usable)} usable views of the {cols}x{rows} board (found in {n_found}"
-            f" frames; usable: sharp, whole, away from the frame's edge); calibration needs at"
-            f" least {config.min_views}",
+            f"only {len(usable)} usable views of the {cols}x{rows} board (found in"
+            f" {found.n_found} frames; usable: sharp, whole, away from the frame's edge);"
+            f" calibration needs at least {config.min_views}",
         )
-    if origin is None:
+    if origin is None or origin.part_of_larger:
         raise InputError(
             source,
             f"the {cols}x{rows} board is not found in --origin-frame {config.origin_frame}",
@@ -194,8 +228,8 @@ def run(
     seconds["total"] = time.perf_counter() - t0
     return CalibrateResult(
         camera,
-        n_frames,
-        n_found,
+        found.n_frames,
+        found.n_found,
         len(usable),
         len(used_frames),
         intrinsics.rms_px,
