@@ -44,14 +44,11 @@ def frame_count_hint(source: str | Path) -> int | None:
     source = Path(source)
     if source.is_dir():
         return sum(1 for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) or None
-    try:
-        reader = imageio_ffmpeg.read_frames(str(source))
-        meta = next(reader)
-        reader.close()
-    except (OSError, RuntimeError, StopIteration):
+    try:  # stream copy, no decoding: fast (stopping a reader early makes ffmpeg complain)
+        n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(source))
+    except (OSError, RuntimeError, ValueError):
         return None  # read_frames reports the problem properly
-    fps, duration = meta.get("fps") or 0, meta.get("duration") or 0
-    return int(round(fps * duration)) or None
+    return int(n_frames) or None
 
 
 @dataclass
