@@ -4,8 +4,9 @@ The board is searched with OpenCV's quad-based detector on a frame shrunk to at 
 `detect_width` pixels (the search is the expensive part and needs no full resolution), then
 the corners are refined with cornerSubPix on the full-size frame. A view is kept only when
 every inner corner was found (partial boards are not detected at all), no corner is within
-`border_px` of the frame's edge, and its edges are sharp and contrasted enough
-(cv2.estimateChessboardSharpness): motion blur and defocus bias corners.
+`border_px` of the frame's edge, its edges are sharp and contrasted enough
+(cv2.estimateChessboardSharpness: motion blur and defocus bias corners), and the checker
+does not go on past the grid (then the grid is part of a larger board: --board is wrong).
 
 Corner order: OpenCV may return the grid in any of its symmetric orders. `canonical_order`
 fixes it from the pixels, so poses are comparable between views and the origin frame's board

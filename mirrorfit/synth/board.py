@@ -14,6 +14,7 @@ sequence of key poses spread over the image, at distances where it covers a good
 frame, tilted up to `max_tilt_deg`, and smoothly interpolated between them.
 """
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,8 +68,6 @@ class Board:
 
 def parse_board(text: str) -> tuple[int, int]:
     """'9x6' -> (9, 6): inner corners along a row and down a column."""
-    import re
-
     m = re.match(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$", text or "")
     if not m:
         raise ConfigError(
