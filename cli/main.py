@@ -14,6 +14,7 @@ BUILT: dict[str, str] = {
     "synth": "cli.synth",
     "simulate": "cli.simulate",
     "describe": "cli.describe",
+    "calibrate": "cli.calibrate",
 }
 
 
