@@ -12,7 +12,6 @@ PENDING = {
     "train-rvm": "Train the RVM pose regressor.",
     "reconstruct": "Reconstruct a 3D pose per frame as BVH.",
     "simulate": "Simulate a garment on the posed body.",
-    "composite": "Composite the rendered garment into the video.",
     "evaluate": "Compare predicted and true poses.",
 }
 

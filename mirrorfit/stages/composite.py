@@ -1,0 +1,441 @@
+"""`composite`: render the simulated garment from the camera and blend it into the video.
+
+Per frame: the garment (cloth.npz) is drawn lit, multisampled, with the body posed by --pose in
+the depth buffer only (limbs in front hide it), inside its screen box; that box is read back
+and blended over the decoded frame; the frame goes to ffmpeg. Decoding runs in a thread
+(ffmpeg's own process behind it), encoding in another (x264 in ffmpeg's process), so the
+main thread only renders and blends. `--debug-out` writes a second video: the input frame
+with the mask's outline, the detected markers and the reprojected skeleton.
+
+Every input is checked before anything is written: frame counts of video, cloth and pose,
+the camera's image size, the files' formats. Outputs are written atomically (VideoWriter).
+"""
+
+import contextlib
+import json
+import resource
+import time
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import imageio_ffmpeg
+import numpy as np
+
+from mirrorfit.composite.blend import over
+from mirrorfit.composite.config import CompositeConfig
+from mirrorfit.composite.overlay import draw_markers, draw_mask_outline, draw_skeleton
+from mirrorfit.composite.streams import ReadAhead
+from mirrorfit.errors import InputError
+from mirrorfit.io.bvh import read_bvh
+from mirrorfit.io.camera import Camera, read_camera
+from mirrorfit.io.cloth import read_cloth
+from mirrorfit.io.masks import mask_indices, mask_name, read_mask
+from mirrorfit.io.video import IMAGE_SUFFIXES, VideoWriter, read_frames
+from mirrorfit.progress import Progress, no_progress
+from mirrorfit.skeleton.model import Motion
+
+CHUNK_FRAMES = 32  # poses skinned per batch: memory stays flat whatever the clip length
+FEATURES_FORMAT = "mirrorfit.features"
+FEATURES_FORMAT_VERSION = 1
+RATE_TOLERANCE = 0.01  # relative frame-rate difference accepted between video, cloth and pose
+
+
+@dataclass
+class VideoInfo:
+    n_frames: int
+    size: tuple[int, int]  # width, height
+    fps: float | None  # None for a folder of images
+
+
+@dataclass
+class CompositeReport:
+    out: Path
+    n_frames: int
+    size: tuple[int, int]
+    fps: float
+    garment_frames: int  # frames in which some garment was drawn
+    seconds: dict[str, float] = field(default_factory=dict)  # where the time went
+
+    @property
+    def frames_per_second(self) -> float:
+        return self.n_frames / max(self.seconds.get("frames", 0.0), 1e-9)
+
+
+def probe_video(source: str | Path) -> VideoInfo:
+    """Frame count, size and rate of a video file or an image folder, without decoding it."""
+    source = Path(source)
+    if source.is_dir():
+        files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not files:
+            raise InputError(source, "no PNG or JPEG frames in this folder")
+        first = cv2.imread(str(files[0]), cv2.IMREAD_COLOR)
+        if first is None:
+            raise InputError(files[0], "not a readable image")
+        return VideoInfo(len(files), (first.shape[1], first.shape[0]), None)
+    if not source.is_file():
+        raise InputError(source, "no such video file or frame folder")
+    try:
+        reader = imageio_ffmpeg.read_frames(str(source))
+        meta = next(reader)
+        reader.close()
+        n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(source))
+    except (OSError, RuntimeError, StopIteration) as exc:
+        text = str(exc).strip().splitlines()
+        raise InputError(source, f"not a readable video ({text[0] if text else exc})") from None
+    if n_frames < 1:
+        raise InputError(source, "the video has no frames")
+    return VideoInfo(int(n_frames), tuple(int(v) for v in meta["size"]), meta.get("fps") or None)
+
+
+@dataclass
+class MarkerDetections:
+    """features.npz's detected markers (docs/pose_pipeline.md): frame i's are rows
+    offsets[i]:offsets[i + 1] of xy and hue_class."""
+
+    xy: np.ndarray
+    hue_class: np.ndarray
+    offsets: np.ndarray
+
+    def frame(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        rows = slice(int(self.offsets[index]), int(self.offsets[index + 1]))
+        return self.xy[rows], self.hue_class[rows]
+
+
+def read_marker_detections(path: str | Path, n_frames: int) -> MarkerDetections:
+    """The markers of a features.npz, checked against the video's frame count."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(path, f"not a readable npz file ({exc})") from None
+    if str(arrays.get("format", "")) != FEATURES_FORMAT:
+        raise InputError(path, f"not a features file (format {arrays.get('format')!s})")
+    if int(arrays.get("format_version", 0)) > FEATURES_FORMAT_VERSION:
+        raise InputError(path, "features format_version is newer than this mirrorfit")
+    missing = [k for k in ("marker_xy", "marker_class", "marker_offsets") if k not in arrays]
+    if missing:
+        raise InputError(path, f"features file lacks {', '.join(missing)}")
+    xy, cls, offsets = arrays["marker_xy"], arrays["marker_class"], arrays["marker_offsets"]
+    if len(offsets) != n_frames + 1:
+        raise InputError(path, f"has {len(offsets) - 1} frames, the video {n_frames}")
+    if xy.shape != (len(cls), 2) or offsets[-1] != len(cls) or np.any(np.diff(offsets) < 0):
+        raise InputError(path, "marker_xy, marker_class and marker_offsets disagree")
+    return MarkerDetections(xy.astype(np.float32), cls.astype(np.int64), offsets.astype(np.int64))
+
+
+@dataclass
+class Inputs:
+    """Everything read and checked before the first frame is written."""
+
+    video: Path
+    info: VideoInfo
+    fps: float
+    camera: Camera
+    cloth: dict
+    garment_scale: float  # camera world units per cloth unit
+    motion: Motion | None
+    body: object | None  # mirrorfit.body.BodyModel
+    body_scale: float  # camera world units per pose unit
+    masks: Path | None
+    mask_frames: set[int]
+    markers: MarkerDetections | None
+    texture: np.ndarray | None
+    rgb: tuple[float, float, float]
+
+
+def _check_rate(path, what: str, fps: float, video_fps: float | None) -> None:
+    if video_fps and abs(fps - video_fps) > RATE_TOLERANCE * video_fps:
+        raise InputError(
+            path, f"{what} runs at {fps:g} frames/s, the video at {video_fps:g} (no resampling)"
+        )
+
+
+def garment_look(cloth_config: dict, config: CompositeConfig) -> tuple[tuple, str]:
+    """The garment's colour and texture file: its own config's `rgb` / `texture` if it has them
+    (a garment TOML may carry them), else composite's for its kind."""
+    garment = cloth_config.get("garment", {}) if isinstance(cloth_config, dict) else {}
+    kind = garment.get("kind", "tshirt")
+    rgb = config.look.dress_rgb if kind == "dress" else config.look.tshirt_rgb
+    rgb = tuple(float(c) for c in garment.get("rgb", rgb))
+    return rgb, str(garment.get("texture", "") or config.look.texture)
+
+
+def read_texture(path: str) -> np.ndarray:
+    image = cv2.imread(path, cv2.IMREAD_COLOR)
+    if image is None:
+        raise InputError(path, "not a readable texture image")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def open_inputs(
+    video, cloth_path, camera_path, pose, masks, features, config: CompositeConfig
+) -> Inputs:
+    from mirrorfit.body import build_body, guess_unit_cm
+
+    camera = read_camera(camera_path)
+    cloth = read_cloth(cloth_path)
+    info = probe_video(video)
+    if tuple(camera.image_size) != info.size:
+        raise InputError(
+            camera_path,
+            f"camera image size {camera.image_size[0]}x{camera.image_size[1]} differs from the"
+            f" video's {info.size[0]}x{info.size[1]}",
+        )
+    n_cloth = len(cloth["positions"])
+    if n_cloth != info.n_frames:
+        raise InputError(
+            cloth_path,
+            f"has {n_cloth} frames, the video {info.n_frames} (no resampling: simulate the pose"
+            " of this video)",
+        )
+    cloth_fps = 1.0 / float(cloth["frame_time"])
+    _check_rate(cloth_path, "the cloth", cloth_fps, info.fps)
+    faces, uvs = cloth["faces"], cloth["uvs"]
+    n_vertices = len(cloth["rest_vertices"])
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.min() < 0 or faces.max() >= n_vertices:
+        raise InputError(cloth_path, "faces do not index the garment's vertices")
+    if uvs.shape != (n_vertices, 2):
+        raise InputError(cloth_path, f"uvs have shape {uvs.shape}, expected ({n_vertices}, 2)")
+    cloth_unit_m = float(cloth.get("world_unit_m", camera.world_unit_m))
+
+    motion = body = None
+    body_scale = 1.0
+    if pose is not None:
+        motion = read_bvh(pose)
+        if motion.n_frames != info.n_frames:
+            raise InputError(pose, f"has {motion.n_frames} frames, the video {info.n_frames}")
+        _check_rate(pose, "the pose", motion.fps, info.fps)
+        unit_cm = guess_unit_cm(motion.skeleton)
+        body = build_body(motion.skeleton, config.body, motion.values[0], unit_cm)
+        body_scale = unit_cm / 100.0 / camera.world_unit_m
+
+    mask_frames: set[int] = set()
+    if masks is not None:
+        mask_frames = set(mask_indices(masks))
+        if not mask_frames:
+            raise InputError(masks, "no masks (NNNNNN.png) in this folder")
+    markers = None if features is None else read_marker_detections(features, info.n_frames)
+    rgb, texture_path = garment_look(cloth["config"], config)
+    texture = read_texture(texture_path) if texture_path else None
+    return Inputs(
+        video=Path(video),
+        info=info,
+        fps=info.fps or cloth_fps,
+        camera=camera,
+        cloth=cloth,
+        garment_scale=cloth_unit_m / camera.world_unit_m,
+        motion=motion,
+        body=body,
+        body_scale=body_scale,
+        masks=None if masks is None else Path(masks),
+        mask_frames=mask_frames,
+        markers=markers,
+        texture=texture,
+        rgb=rgb,
+    )
+
+
+class PoseStream:
+    """Per frame: the body's skinning matrices and the joints' world positions, in chunks."""
+
+    def __init__(self, motion: Motion, body):
+        self.motion, self.body = motion, body
+        self._start = -1
+        self._mats = self._joints = None
+
+    def at(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        from mirrorfit.body import skinning_matrices
+        from mirrorfit.skeleton.kinematics import forward_kinematics
+
+        start = index - index % CHUNK_FRAMES
+        if start != self._start:
+            values = self.motion.values[start : start + CHUNK_FRAMES]
+            pos, rot = forward_kinematics(self.motion.skeleton, values)
+            self._mats = skinning_matrices(self.body, pos, rot)
+            self._joints = pos
+            self._start = start
+        return self._mats[index - start], self._joints[index - start]
+
+
+def debug_frame(
+    frame: np.ndarray, inputs: Inputs, index: int, joints: np.ndarray | None
+) -> np.ndarray:
+    """The input frame with the mask's outline, detected markers and the skeleton drawn over."""
+    image = np.array(frame)
+    if index in inputs.mask_frames:
+        mask = read_mask(inputs.masks / mask_name(index))
+        if mask.shape != image.shape[:2]:
+            raise InputError(inputs.masks / mask_name(index), "mask size differs from the video's")
+        draw_mask_outline(image, mask)
+    if inputs.markers is not None:
+        draw_markers(image, *inputs.markers.frame(index))
+    if joints is not None:
+        pixels, depth = inputs.camera.project(joints * inputs.body_scale)
+        draw_skeleton(image, pixels, inputs.motion.skeleton.parents, depth > 0)
+    return image
+
+
+def _cpu_seconds() -> tuple[float, float]:
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime, kids.ru_utime + kids.ru_stime
+
+
+def composite_frames(
+    inputs: Inputs,
+    out: Path,
+    debug_out: Path | None,
+    config: CompositeConfig,
+    progress: Progress,
+    seconds: dict,
+) -> int:
+    """Stream every frame through render -> blend -> encode; returns frames with garment."""
+    from mirrorfit.render.garment_renderer import GarmentLook, GarmentRenderer
+
+    camera, cloth = inputs.camera, inputs.cloth
+    per_m = 1.0 / camera.world_unit_m
+    look = config.look
+    renderer = GarmentRenderer(
+        camera,
+        cloth["faces"],
+        cloth["uvs"],
+        GarmentLook(
+            rgb=inputs.rgb,
+            texture=inputs.texture,
+            light_dir_cam=look.light_dir_cam,
+            ambient=look.ambient,
+            diffuse=look.diffuse,
+            inner=look.inner,
+        ),
+        samples=config.samples,
+        near=config.near_m * per_m,
+        far=config.far_m * per_m,
+        garment_scale=inputs.garment_scale,
+        body=inputs.body,
+        body_scale=inputs.body_scale,
+        body_push=config.body_push_cm / 100.0 * per_m,
+    )
+    poses = None if inputs.motion is None else PoseStream(inputs.motion, inputs.body)
+    n_frames, size = inputs.info.n_frames, inputs.info.size
+    positions = cloth["positions"]
+
+    def writer(path: Path) -> VideoWriter:
+        return VideoWriter(
+            path, inputs.fps, size, config.crf, config.preset, config.encoder_threads
+        )
+
+    t_render = t_blend = t_debug = t_queue = 0.0
+    shown = 0
+    pending: deque[Future] = deque()
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(renderer)
+        video = stack.enter_context(writer(out))
+        debug = stack.enter_context(writer(debug_out)) if debug_out is not None else None
+        pool = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="encode"))
+        debug_pool = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="debug"))
+        frames = stack.enter_context(ReadAhead(read_frames(inputs.video), config.queue_frames))
+        index = -1
+        for index, decoded in enumerate(frames):
+            if index >= n_frames:
+                raise InputError(inputs.video, f"yields more frames than the {n_frames} counted")
+            if decoded.shape[:2] != (size[1], size[0]):
+                raise InputError(inputs.video, f"frame {index} has another size than frame 0")
+            t0 = time.perf_counter()
+            mats = joints = None
+            if poses is not None:
+                mats, joints = poses.at(index)
+            layer = renderer.render(positions[index], mats)
+            t1 = time.perf_counter()
+            frame = np.array(decoded)  # decoded frames are read-only views of ffmpeg's output
+            if layer is not None:
+                over(frame, *layer)
+                shown += 1
+            t2 = time.perf_counter()
+            pending.append(pool.submit(video.write, frame))
+            if debug is not None:
+                pending.append(
+                    debug_pool.submit(
+                        lambda f, i, j: debug.write(debug_frame(f, inputs, i, j)),
+                        decoded,
+                        index,
+                        joints,
+                    )
+                )
+            t3 = time.perf_counter()
+            while len(pending) > 2 * config.queue_frames:
+                pending.popleft().result()  # a writer's error is raised here
+            t_render += t1 - t0
+            t_blend += t2 - t1
+            t_queue += time.perf_counter() - t3
+            t_debug += t3 - t2
+            progress(index + 1, n_frames, "composite")
+        if index + 1 != n_frames:
+            raise InputError(inputs.video, f"ended after {index + 1} of {n_frames} frames")
+        t_tail = time.perf_counter()
+        while pending:
+            pending.popleft().result()
+        seconds["decode_wait"] = frames.wait_s
+    seconds["encode_tail"] = time.perf_counter() - t_tail  # the writers finishing the files
+    seconds["render"] = t_render
+    seconds["blend"] = t_blend
+    seconds["encode_wait"] = t_queue
+    seconds["submit"] = t_debug
+    return shown
+
+
+def run(
+    video: str | Path,
+    cloth: str | Path,
+    camera: str | Path,
+    out: str | Path,
+    pose: str | Path | None = None,
+    debug_out: str | Path | None = None,
+    masks: str | Path | None = None,
+    features: str | Path | None = None,
+    config: CompositeConfig | None = None,
+    progress: Progress = no_progress,
+) -> CompositeReport:
+    """Composite the garment of `cloth` into `video`; write `out` (and `debug_out`)."""
+    config = config or CompositeConfig()
+    config.validate()
+    t_start = time.perf_counter()
+    cpu_start = _cpu_seconds()
+    inputs = open_inputs(video, cloth, camera, pose, masks, features, config)
+    out = Path(out)
+    if debug_out is not None and Path(debug_out).resolve() == out.resolve():
+        raise InputError(debug_out, "the debug video must not overwrite the output")
+    seconds = {"setup": time.perf_counter() - t_start}
+    t_frames = time.perf_counter()
+    shown = composite_frames(
+        inputs, out, None if debug_out is None else Path(debug_out), config, progress, seconds
+    )
+    seconds["frames"] = time.perf_counter() - t_frames
+    seconds["total"] = time.perf_counter() - t_start
+    cpu_end = _cpu_seconds()
+    seconds["cpu_self"] = cpu_end[0] - cpu_start[0]
+    seconds["cpu_ffmpeg"] = cpu_end[1] - cpu_start[1]
+    return CompositeReport(
+        out=out,
+        n_frames=inputs.info.n_frames,
+        size=inputs.info.size,
+        fps=inputs.fps,
+        garment_frames=shown,
+        seconds=seconds,
+    )
+
+
+def report_json(report: CompositeReport) -> str:
+    return json.dumps(
+        {
+            "out": str(report.out),
+            "n_frames": report.n_frames,
+            "size": list(report.size),
+            "frames_per_second": report.frames_per_second,
+            "seconds": report.seconds,
+        }
+    )
