@@ -3,7 +3,7 @@
 import click
 
 from cli.common import ProgressBar, common_options, reports_errors
-from mirrorfit.composite.config import PRESETS, CompositeConfig, load_composite_config
+from mirrorfit.composite.config import MESHES, PRESETS, CompositeConfig, load_composite_config
 
 DEFAULTS = CompositeConfig()
 
@@ -44,6 +44,13 @@ DEFAULTS = CompositeConfig()
     help="MSAA samples on the garment (1, 2, 4, 8).",
 )
 @click.option(
+    "--mesh",
+    type=click.Choice(MESHES),
+    default=None,
+    show_default=DEFAULTS.mesh,
+    help="render: the smooth render mesh; proxy: the simulated mesh; auto: proxy when small.",
+)
+@click.option(
     "--preset",
     type=click.Choice(PRESETS),
     default=None,
@@ -54,10 +61,10 @@ DEFAULTS = CompositeConfig()
 @common_options
 @reports_errors
 def command(
-    video, cloth, camera, pose, out, debug_out, masks, features, samples, preset, crf,
+    video, cloth, camera, pose, out, debug_out, masks, features, samples, mesh, preset, crf,
     seed, config_path, quiet, debug,
 ):  # fmt: skip
-    overrides = {"samples": samples, "preset": preset, "crf": crf, "seed": seed}
+    overrides = {"samples": samples, "mesh": mesh, "preset": preset, "crf": crf, "seed": seed}
     config = load_composite_config(config_path, overrides)
     from mirrorfit.stages import composite as stage  # the renderer's imports load only when needed
 
@@ -68,7 +75,7 @@ def command(
     if not quiet:
         width, height = report.size
         click.echo(
-            f"wrote {out} ({report.n_frames} frames, {width}x{height},"
+            f"wrote {out} ({report.n_frames} frames, {width}x{height}, {report.mesh} mesh,"
             f" {report.frames_per_second:.1f} frames/s)",
             err=True,
         )

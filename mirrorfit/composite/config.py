@@ -12,6 +12,7 @@ from mirrorfit.config import from_dict, read_toml
 from mirrorfit.errors import ConfigError
 
 PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow")
+MESHES = ("auto", "render", "proxy")
 
 
 def _check_rgb(where: str, rgb: tuple[float, float, float]) -> None:
@@ -44,6 +45,10 @@ class LookConfig:
 @dataclass
 class CompositeConfig:
     samples: int = 4  # MSAA samples per pixel on the garment layer: 1 (off), 2, 4, 8
+    mesh: str = "auto"  # render: the garment's smooth render mesh; proxy: the simulated mesh
+    # (4x fewer triangles, no UVs); auto: proxy while its edges project shorter than
+    # proxy_below_px and no texture is drawn (on llvmpipe MSAA cost follows the triangles)
+    proxy_below_px: float = 6.0
     crf: int = 20  # H.264 constant rate factor (lower = better, bigger)
     preset: str = "superfast"  # x264 preset (the encoder shares 2 cores with everything else)
     encoder_threads: int = 0  # x264 threads (0: its default)
@@ -59,6 +64,12 @@ class CompositeConfig:
     def validate(self) -> None:
         if self.samples not in (1, 2, 4, 8):
             raise ConfigError(f"composite.samples must be 1, 2, 4 or 8, got {self.samples}")
+        if self.mesh not in MESHES:
+            raise ConfigError(
+                f"composite.mesh must be one of {', '.join(MESHES)}, got {self.mesh!r}"
+            )
+        if self.proxy_below_px < 0:
+            raise ConfigError("composite.proxy_below_px must not be negative")
         if not 0 <= self.crf <= 51:
             raise ConfigError(f"composite.crf must be within 0..51, got {self.crf}")
         if self.preset not in PRESETS:

@@ -2,6 +2,11 @@
 
 Frames are streamed one at a time; ffmpeg (shipped by imageio-ffmpeg) runs as its own process,
 so encoding overlaps with whatever produces the frames.
+
+Frames are RGB (H, W, 3) uint8 by default. With pix_fmt "yuv420p" they are planar I420
+(H * 3 / 2, W) uint8 (Y, then U and V at half resolution; BT.601 limited range, as ffmpeg's
+and OpenCV's conversions): a stage that only changes part of each frame (composite) then
+skips two full-frame colour conversions and moves half the bytes through the pipes.
 """
 
 import os
@@ -17,6 +22,13 @@ from mirrorfit.errors import InputError, OutputError
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".m4v")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+PIX_FMTS = ("rgb24", "yuv420p")
+
+
+def frame_shape(size: tuple[int, int], pix_fmt: str = "rgb24") -> tuple[int, ...]:
+    """The array shape of one frame of `size` (width, height) in `pix_fmt`."""
+    width, height = size
+    return (height, width, 3) if pix_fmt == "rgb24" else (height * 3 // 2, width)
 
 
 class VideoWriter:
@@ -34,7 +46,11 @@ class VideoWriter:
         crf: int = 20,
         preset: str = "veryfast",
         threads: int = 0,
+        pix_fmt_in: str = "rgb24",
     ):
+        if pix_fmt_in not in PIX_FMTS:
+            raise ValueError(f"pix_fmt_in must be one of {PIX_FMTS}, got {pix_fmt_in!r}")
+        self.pix_fmt_in = pix_fmt_in
         self.path = Path(path)
         self.fps = float(fps)
         self.size = (int(size[0]), int(size[1]))
@@ -67,7 +83,7 @@ class VideoWriter:
         self._gen = imageio_ffmpeg.write_frames(
             str(self._tmp),
             self.size,
-            pix_fmt_in="rgb24",
+            pix_fmt_in=self.pix_fmt_in,
             pix_fmt_out="yuv420p",
             fps=self.fps,
             quality=None,
@@ -81,11 +97,9 @@ class VideoWriter:
 
     def write(self, frame: np.ndarray) -> None:
         frame = np.asarray(frame)
-        if frame.shape != (self.size[1], self.size[0], 3) or frame.dtype != np.uint8:
-            raise ValueError(
-                f"frame must be ({self.size[1]}, {self.size[0]}, 3) uint8, got "
-                f"{frame.shape} {frame.dtype}"
-            )
+        shape = frame_shape(self.size, self.pix_fmt_in)
+        if frame.shape != shape or frame.dtype != np.uint8:
+            raise ValueError(f"frame must be {shape} uint8, got {frame.shape} {frame.dtype}")
         try:
             self._gen.send(np.ascontiguousarray(frame))
         except OSError as exc:
@@ -114,8 +128,13 @@ def _image_files(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
 
 
-def read_frames(source: str | Path) -> Iterator[np.ndarray]:
-    """Yield RGB frames (H, W, 3) uint8 of a video file or a folder of PNG/JPEG images."""
+def read_frames(source: str | Path, pix_fmt: str = "rgb24") -> Iterator[np.ndarray]:
+    """Yield the frames of a video file or a folder of PNG/JPEG images.
+
+    RGB (H, W, 3) uint8, or I420 (H * 3 / 2, W) uint8 with pix_fmt "yuv420p" (even sizes).
+    """
+    if pix_fmt not in PIX_FMTS:
+        raise ValueError(f"pix_fmt must be one of {PIX_FMTS}, got {pix_fmt!r}")
     source = Path(source)
     if source.is_dir():
         files = _image_files(source)
@@ -125,19 +144,28 @@ def read_frames(source: str | Path) -> Iterator[np.ndarray]:
             image = cv2.imread(str(path), cv2.IMREAD_COLOR)
             if image is None:
                 raise InputError(path, "not a readable image")
-            yield cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+            if pix_fmt == "rgb24":
+                yield cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+            elif image.shape[0] % 2 or image.shape[1] % 2:
+                raise InputError(path, "yuv420p frames need an even width and height")
+            else:
+                yield cv2.cvtColor(image, cv2.COLOR_BGR2YUV_I420)
         return
     if not source.is_file():
         raise InputError(source, "no such video file or frame folder")
+    bits = 24 if pix_fmt == "rgb24" else 12
     try:
-        reader = imageio_ffmpeg.read_frames(str(source))
+        reader = imageio_ffmpeg.read_frames(str(source), pix_fmt=pix_fmt, bits_per_pixel=bits)
         meta = next(reader)
     except (OSError, RuntimeError, StopIteration) as exc:
         raise InputError(source, f"not a readable video ({str(exc).splitlines()[0]})") from None
-    width, height = meta["size"]
+    shape = frame_shape(meta["size"], pix_fmt)
+    if pix_fmt == "yuv420p" and (meta["size"][0] % 2 or meta["size"][1] % 2):
+        reader.close()
+        raise InputError(source, "yuv420p frames need an even width and height")
     try:
         for raw in reader:
-            yield np.frombuffer(raw, dtype=np.uint8).reshape(height, width, 3)
+            yield np.frombuffer(raw, dtype=np.uint8).reshape(shape)
     except (OSError, RuntimeError) as exc:
         raise InputError(source, f"video ended with an error ({exc})") from None
     finally:

@@ -27,7 +27,7 @@ from mirrorfit.render.projection import gl_matrix_bytes, projection_from_K, view
 
 Box = tuple[int, int, int, int]  # x, y, width, height in pixels (row 0 = top)
 
-BOX_PAD_PX = 3  # margin around the projected vertices (anti-aliased edges, distortion)
+BOX_PAD_PX = 3  # margin around the projected vertices (anti-aliased edges)
 
 PROJECT = """
 uniform mat4 u_proj;      // camera -> clip (depth and w = z)
@@ -329,8 +329,10 @@ class GarmentRenderer:
             return (0, 0, w, h)  # part of it is at or behind the camera: no tight bound
         lo = np.floor(pixels.min(axis=0)) - BOX_PAD_PX
         hi = np.ceil(pixels.max(axis=0)) + BOX_PAD_PX + 1
+        # Even corners, so the box covers whole 2 x 2 chroma blocks of a yuv420p frame.
+        lo, hi = np.floor(lo / 2) * 2, np.ceil(hi / 2) * 2
         x0, y0 = int(max(lo[0], 0)), int(max(lo[1], 0))
-        x1, y1 = int(min(hi[0], w)), int(min(hi[1], h))
+        x1, y1 = int(min(hi[0], w - w % 2)), int(min(hi[1], h - h % 2))
         if x1 <= x0 or y1 <= y0:
             return None
         return (x0, y0, x1 - x0, y1 - y0)

@@ -9,6 +9,9 @@ with the mask's outline, the detected markers and the reprojected skeleton.
 
 Every input is checked before anything is written: frame counts of video, cloth and pose,
 the camera's image size, the files' formats. Outputs are written atomically (VideoWriter).
+
+Frames stay yuv420p from decoder to encoder (the layer is converted for its box only): two
+full-frame colour conversions fewer, and half the bytes through the pipes.
 """
 
 import contextlib
@@ -24,7 +27,7 @@ import cv2
 import imageio_ffmpeg
 import numpy as np
 
-from mirrorfit.composite.blend import over
+from mirrorfit.composite.blend import over_i420
 from mirrorfit.composite.config import CompositeConfig
 from mirrorfit.composite.overlay import draw_markers, draw_mask_outline, draw_skeleton
 from mirrorfit.composite.streams import ReadAhead
@@ -57,6 +60,7 @@ class CompositeReport:
     size: tuple[int, int]
     fps: float
     garment_frames: int  # frames in which some garment was drawn
+    mesh: str  # the garment mesh drawn: render or proxy
     seconds: dict[str, float] = field(default_factory=dict)  # where the time went
 
     @property
@@ -146,6 +150,7 @@ class Inputs:
     markers: MarkerDetections | None
     texture: np.ndarray | None
     rgb: tuple[float, float, float]
+    mesh: "GarmentMesh | None" = None
 
 
 def _check_rate(path, what: str, fps: float, video_fps: float | None) -> None:
@@ -180,6 +185,8 @@ def open_inputs(
     camera = read_camera(camera_path)
     cloth = read_cloth(cloth_path)
     info = probe_video(video)
+    if info.size[0] % 2 or info.size[1] % 2:
+        raise InputError(video, f"H.264 yuv420p needs an even frame size, got {info.size}")
     if tuple(camera.image_size) != info.size:
         raise InputError(
             camera_path,
@@ -222,7 +229,7 @@ def open_inputs(
     markers = None if features is None else read_marker_detections(features, info.n_frames)
     rgb, texture_path = garment_look(cloth["config"], config)
     texture = read_texture(texture_path) if texture_path else None
-    return Inputs(
+    inputs = Inputs(
         video=Path(video),
         info=info,
         fps=info.fps or cloth_fps,
@@ -238,6 +245,45 @@ def open_inputs(
         texture=texture,
         rgb=rgb,
     )
+    inputs.mesh = choose_mesh(inputs, config, cloth_path)
+    return inputs
+
+
+@dataclass
+class GarmentMesh:
+    """The mesh composite draws: the render mesh or the simulated proxy (see config.mesh)."""
+
+    name: str
+    faces: np.ndarray
+    uvs: np.ndarray
+    positions: np.ndarray  # (F, V, 3) cloth units
+
+
+def median_edge_px(camera: Camera, positions: np.ndarray, faces: np.ndarray, scale: float):
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    pixels, _ = camera.project(np.asarray(positions, np.float64) * scale)
+    return float(np.median(np.linalg.norm(pixels[edges[:, 0]] - pixels[edges[:, 1]], axis=1)))
+
+
+def choose_mesh(inputs: "Inputs", config: CompositeConfig, cloth_path) -> GarmentMesh:
+    cloth = inputs.cloth
+    render = GarmentMesh("render", cloth["faces"], cloth["uvs"], cloth["positions"])
+    has_proxy = "proxy_faces" in cloth and "proxy_positions" in cloth
+    if config.mesh == "render" or (
+        config.mesh == "auto" and (not has_proxy or inputs.texture is not None)
+    ):
+        return render
+    if not has_proxy:
+        raise InputError(cloth_path, "holds no proxy mesh (composite.mesh = proxy)")
+    faces, positions = cloth["proxy_faces"].astype(np.int32), cloth["proxy_positions"]
+    if positions.shape[0] != len(cloth["positions"]) or faces.max() >= positions.shape[1]:
+        raise InputError(cloth_path, "proxy_positions and proxy_faces disagree with the cloth")
+    proxy = GarmentMesh("proxy", faces, np.zeros((positions.shape[1], 2), np.float32), positions)
+    if config.mesh == "proxy":
+        return proxy
+    middle = positions[len(positions) // 2]
+    edge = median_edge_px(inputs.camera, middle, faces, inputs.garment_scale)
+    return proxy if edge < config.proxy_below_px else render
 
 
 class PoseStream:
@@ -266,7 +312,7 @@ def debug_frame(
     frame: np.ndarray, inputs: Inputs, index: int, joints: np.ndarray | None
 ) -> np.ndarray:
     """The input frame with the mask's outline, detected markers and the skeleton drawn over."""
-    image = np.array(frame)
+    image = cv2.cvtColor(frame, cv2.COLOR_YUV2RGB_I420)
     if index in inputs.mask_frames:
         mask = read_mask(inputs.masks / mask_name(index))
         if mask.shape != image.shape[:2]:
@@ -297,13 +343,13 @@ def composite_frames(
     """Stream every frame through render -> blend -> encode; returns frames with garment."""
     from mirrorfit.render.garment_renderer import GarmentLook, GarmentRenderer
 
-    camera, cloth = inputs.camera, inputs.cloth
+    camera = inputs.camera
     per_m = 1.0 / camera.world_unit_m
     look = config.look
     renderer = GarmentRenderer(
         camera,
-        cloth["faces"],
-        cloth["uvs"],
+        inputs.mesh.faces,
+        inputs.mesh.uvs,
         GarmentLook(
             rgb=inputs.rgb,
             texture=inputs.texture,
@@ -322,11 +368,11 @@ def composite_frames(
     )
     poses = None if inputs.motion is None else PoseStream(inputs.motion, inputs.body)
     n_frames, size = inputs.info.n_frames, inputs.info.size
-    positions = cloth["positions"]
+    positions = inputs.mesh.positions
 
-    def writer(path: Path) -> VideoWriter:
+    def writer(path: Path, pix_fmt: str) -> VideoWriter:
         return VideoWriter(
-            path, inputs.fps, size, config.crf, config.preset, config.encoder_threads
+            path, inputs.fps, size, config.crf, config.preset, config.encoder_threads, pix_fmt
         )
 
     t_render = t_blend = t_debug = t_queue = 0.0
@@ -334,16 +380,19 @@ def composite_frames(
     pending: deque[Future] = deque()
     with contextlib.ExitStack() as stack:
         stack.enter_context(renderer)
-        video = stack.enter_context(writer(out))
-        debug = stack.enter_context(writer(debug_out)) if debug_out is not None else None
+        video = stack.enter_context(writer(out, "yuv420p"))
+        debug = None
+        if debug_out is not None:
+            debug = stack.enter_context(writer(debug_out, "rgb24"))
         pool = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="encode"))
         debug_pool = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="debug"))
-        frames = stack.enter_context(ReadAhead(read_frames(inputs.video), config.queue_frames))
+        decoder = read_frames(inputs.video, "yuv420p")
+        frames = stack.enter_context(ReadAhead(decoder, config.queue_frames))
         index = -1
         for index, decoded in enumerate(frames):
             if index >= n_frames:
                 raise InputError(inputs.video, f"yields more frames than the {n_frames} counted")
-            if decoded.shape[:2] != (size[1], size[0]):
+            if decoded.shape != (size[1] * 3 // 2, size[0]):
                 raise InputError(inputs.video, f"frame {index} has another size than frame 0")
             t0 = time.perf_counter()
             mats = joints = None
@@ -353,7 +402,7 @@ def composite_frames(
             t1 = time.perf_counter()
             frame = np.array(decoded)  # decoded frames are read-only views of ffmpeg's output
             if layer is not None:
-                over(frame, *layer)
+                over_i420(frame, *layer)
                 shown += 1
             t2 = time.perf_counter()
             pending.append(pool.submit(video.write, frame))
@@ -425,6 +474,7 @@ def run(
         size=inputs.info.size,
         fps=inputs.fps,
         garment_frames=shown,
+        mesh=inputs.mesh.name,
         seconds=seconds,
     )
 
