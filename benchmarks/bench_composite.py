@@ -123,6 +123,8 @@ def check_clip(folder: Path, composite_out: Path, config: CompositeConfig) -> di
         a_hands = layer_alpha(hands, cloth["positions"][index], mats[index], size)
         garment = a_shown >= 128
         hand_front = (a_free >= 128) & (a_hands < 128) & mask
+        # The hand's anti-aliased edge pixels are partly garment by design: count apart.
+        interior = cv2.erode(hand_front.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
         diff = np.abs(result.astype(np.int16) - source.astype(np.int16)).max(axis=-1)
         rows.append(
             {
@@ -132,7 +134,11 @@ def check_clip(folder: Path, composite_out: Path, config: CompositeConfig) -> di
                 "outside_px": int((garment & ~allowed).sum()),
                 "hand_front_px": int(hand_front.sum()),
                 "hand_front_covered_px": int((a_shown[hand_front] > 0).sum()),
+                "hand_front_majority_px": int((a_shown[hand_front] >= 128).sum()),
                 "hand_front_changed_px": int((diff[hand_front] > CHANGED).sum()),
+                "hand_interior_px": int(interior.sum()),
+                "hand_interior_covered_px": int((a_shown[interior] > 0).sum()),
+                "hand_interior_changed_px": int((diff[interior] > CHANGED).sum()),
                 "garment_changed_share": float((diff[garment] > CHANGED).mean())
                 if garment.any()
                 else 0.0,
@@ -155,13 +161,19 @@ def summarise(rows: list[dict]) -> dict:
         "agreement_frames_inside": len(inside),
         "agreement_share": len(inside) / max(len(with_garment), 1),
         "worst_outside_px": max((r["outside_px"] for r in rows), default=0),
+        "garment_px": sum(r["garment_px"] for r in with_garment),
+        "outside_px": sum(r["outside_px"] for r in with_garment),
         "worst_outside_share": max(
             (r["outside_px"] / r["garment_px"] for r in with_garment), default=0.0
         ),
         "hand_front_frames": len(hand_frames),
         "hand_front_px": hand_px,
         "hand_front_covered_px": sum(r["hand_front_covered_px"] for r in hand_frames),
+        "hand_front_majority_px": sum(r["hand_front_majority_px"] for r in hand_frames),
         "hand_front_changed_px": sum(r["hand_front_changed_px"] for r in hand_frames),
+        "hand_interior_px": sum(r["hand_interior_px"] for r in hand_frames),
+        "hand_interior_covered_px": sum(r["hand_interior_covered_px"] for r in hand_frames),
+        "hand_interior_changed_px": sum(r["hand_interior_changed_px"] for r in hand_frames),
         "garment_changed_share": float(
             np.mean([r["garment_changed_share"] for r in with_garment]) if with_garment else 0
         ),
@@ -190,9 +202,16 @@ def time_composite(folder: Path, out: Path, config: CompositeConfig) -> dict:
         "ms_per_frame": {k: 1000 * s[k] / n for k in ("render", "blend", "decode_wait")}
         | {"encode_wait": 1000 * (s["encode_wait"] + s["encode_tail"]) / n},
         "cpu_ms_per_frame": {
+            "main_thread": 1000 * s["main_thread_cpu"] / n,
             "mirrorfit": 1000 * s["cpu_self"] / n,
             "ffmpeg": 1000 * s["cpu_ffmpeg"] / n,
         },
+        # On an idle 2-core machine: the main thread is one serial chain, and all the work
+        # together shares two cores; the slower of the two bounds the rate.
+        "idle_2core_fps_bound": min(
+            n / max(s["main_thread_cpu"], 1e-9), 2 * n / max(s["cpu_self"] + s["cpu_ffmpeg"], 1e-9)
+        ),
+        "mesh": report.mesh,
         "setup_s": s["setup"],
     }
 
@@ -225,13 +244,20 @@ def main() -> None:
         line = f"{clip}: {speed['frames']} frames {speed['fps']:.1f} frames/s"
         line += f" (load {entry['load'][0]:.1f}); ms/frame {speed['ms_per_frame']}"
         line += f" cpu ms/frame {speed['cpu_ms_per_frame']}"
+        line += (
+            f" (idle 2-core bound {speed['idle_2core_fps_bound']:.1f} frames/s, {speed['mesh']})"
+        )
         if not args.speed_only:
             line += (
                 f"; agreement {entry['agreement_frames_inside']}/{entry['frames_with_garment']}"
                 f" frames (worst {entry['worst_outside_px']} px outside);"
                 f" hand in front in {entry['hand_front_frames']} frames,"
-                f" {entry['hand_front_px']} px, garment on {entry['hand_front_covered_px']},"
-                f" output changed on {entry['hand_front_changed_px']}"
+                f" {entry['hand_front_px']} px, garment on {entry['hand_front_covered_px']}"
+                f" ({entry['hand_front_majority_px']} at >= 1/2 coverage),"
+                f" output changed on {entry['hand_front_changed_px']}; away from the hand's"
+                f" 1-px edge {entry['hand_interior_px']} px, garment on"
+                f" {entry['hand_interior_covered_px']}, output changed on"
+                f" {entry['hand_interior_changed_px']}"
             )
         print(line, flush=True)
     results["load_after"] = os.getloadavg()

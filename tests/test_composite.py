@@ -252,3 +252,19 @@ def test_config_file_matches_the_defaults_and_options_win(clip, tmp_path):
     line = one_error_line(composite(clip, tmp_path / "o.mp4", "shell.npz", "--samples", "3"))
     assert "samples" in line and not (tmp_path / "o.mp4").exists()
     json.dumps(dataclasses.asdict(config))  # the config is recordable as JSON
+
+
+def test_yuv420p_frames_read_and_write_as_rgb_does(clip, tmp_path):
+    """composite keeps frames in I420 (io.video's pix_fmt): same pictures as the RGB path."""
+    from mirrorfit.io.video import VideoWriter
+
+    rgb = frames_of(clip / "video.mp4")
+    yuv = np.stack(list(read_frames(clip / "video.mp4", "yuv420p")))
+    assert yuv.shape == (len(rgb), 360, 320)
+    as_rgb = np.stack([cv2.cvtColor(f, cv2.COLOR_YUV2RGB_I420) for f in yuv])
+    assert np.abs(as_rgb.astype(int) - rgb).mean() < 2.0
+    with VideoWriter(tmp_path / "again.mp4", 25, (320, 240), 18, pix_fmt_in="yuv420p") as out:
+        for frame in yuv:
+            out.write(frame)
+    again = frames_of(tmp_path / "again.mp4")
+    assert again.shape == rgb.shape and np.abs(again.astype(int) - rgb).mean() < 3.0

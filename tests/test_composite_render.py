@@ -1,10 +1,11 @@
 """The garment renderer and the blend on hand-made scenes: where pixels land, colour, texture,
 lighting of both faces, lens distortion, and the depth-only occluder."""
 
+import cv2
 import numpy as np
 import pytest
 
-from mirrorfit.composite.blend import over
+from mirrorfit.composite.blend import over, over_i420
 from mirrorfit.io.camera import Camera
 from mirrorfit.render.garment_renderer import GarmentLook, GarmentRenderer
 
@@ -118,6 +119,24 @@ def test_blend_is_premultiplied_over_inside_the_box_only():
     assert (frame[2:6, 3:8][[0, 3]] == (255, 0, 0)).all()
     assert tuple(frame[3, 4]) == (150, 50, 50)
     assert (frame[:2] == 100).all() and (frame[:, :3] == 100).all() and (frame[:, 8:] == 100).all()
+
+
+def test_i420_blend_equals_the_rgb_blend_converted():
+    rng = np.random.default_rng(0)
+    rgb = cv2.GaussianBlur(rng.integers(0, 256, (60, 80, 3), dtype=np.uint8), (9, 9), 3)
+    rgba = np.zeros((30, 40, 4), np.uint8)
+    rgba[..., 3] = np.linspace(0, 255, 40).astype(np.uint8)[None]  # coverage ramp
+    rgba[..., :3] = (rgba[..., 3:4].astype(np.float32) * [0.9, 0.2, 0.1]).astype(np.uint8)
+    expected = rgb.copy()
+    over(expected, (10, 20, 40, 30), rgba)
+    frame = cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420)
+    over_i420(frame, (10, 20, 40, 30), rgba)
+    reference = cv2.cvtColor(expected, cv2.COLOR_RGB2YUV_I420).astype(int)
+    assert np.abs(frame.astype(int) - reference).max() <= 2  # two roundings either way
+    untouched = cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420)
+    assert (frame[:20] == untouched[:20]).all()  # luma rows above the box
+    with pytest.raises(ValueError, match="even"):
+        over_i420(frame, (11, 20, 40, 30), rgba)
 
 
 class SheetBody:

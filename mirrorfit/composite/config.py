@@ -49,8 +49,9 @@ class CompositeConfig:
     # (4x fewer triangles, no UVs); auto: proxy while its edges project shorter than
     # proxy_below_px and no texture is drawn (on llvmpipe MSAA cost follows the triangles)
     proxy_below_px: float = 6.0
-    crf: int = 20  # H.264 constant rate factor (lower = better, bigger)
-    preset: str = "superfast"  # x264 preset (the encoder shares 2 cores with everything else)
+    crf: int = 18  # H.264 constant rate factor (lower = better, bigger)
+    preset: str = "ultrafast"  # x264 preset: the encoder shares 2 cores with everything else;
+    # at crf 18 it beats superfast at crf 20 in PSNR for half the CPU, at twice the bytes
     encoder_threads: int = 0  # x264 threads (0: its default)
     near_m: float = 0.05  # clip planes of the garment render
     far_m: float = 200.0

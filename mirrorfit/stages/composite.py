@@ -389,6 +389,7 @@ def composite_frames(
         decoder = read_frames(inputs.video, "yuv420p")
         frames = stack.enter_context(ReadAhead(decoder, config.queue_frames))
         index = -1
+        main_cpu = time.thread_time()
         for index, decoded in enumerate(frames):
             if index >= n_frames:
                 raise InputError(inputs.video, f"yields more frames than the {n_frames} counted")
@@ -425,6 +426,7 @@ def composite_frames(
             progress(index + 1, n_frames, "composite")
         if index + 1 != n_frames:
             raise InputError(inputs.video, f"ended after {index + 1} of {n_frames} frames")
+        seconds["main_thread_cpu"] = time.thread_time() - main_cpu  # render, blend, hand-offs
         t_tail = time.perf_counter()
         while pending:
             pending.popleft().result()
@@ -453,12 +455,12 @@ def run(
     config = config or CompositeConfig()
     config.validate()
     t_start = time.perf_counter()
-    cpu_start = _cpu_seconds()
     inputs = open_inputs(video, cloth, camera, pose, masks, features, config)
     out = Path(out)
     if debug_out is not None and Path(debug_out).resolve() == out.resolve():
         raise InputError(debug_out, "the debug video must not overwrite the output")
-    seconds = {"setup": time.perf_counter() - t_start}
+    seconds = {"setup": time.perf_counter() - t_start}  # reading, checks, building the body
+    cpu_start = _cpu_seconds()  # the frames' CPU time only (the frame count's ffmpeg is done)
     t_frames = time.perf_counter()
     shown = composite_frames(
         inputs, out, None if debug_out is None else Path(debug_out), config, progress, seconds
