@@ -150,6 +150,34 @@ def test_every_frame_is_written_at_the_video_size_with_a_debug_video(clip, tmp_p
     assert np.count_nonzero(yellow & edge) > 0.2 * np.count_nonzero(edge & ~dilate(masks, 0))
 
 
+def test_debug_video_draws_the_detected_markers_and_checks_their_file(clip, tmp_path):
+    n = len(read_cloth(clip / "shell.npz")["positions"])
+    xy = np.tile(np.float32([[60, 60], [260, 60]]), (n, 1))  # two markers in every frame
+    features = tmp_path / "features.npz"
+    np.savez(
+        features, format=np.array("mirrorfit.features"), format_version=np.array(1),
+        marker_xy=xy, marker_class=np.tile(np.int8([0, 2]), n),
+        marker_offsets=np.arange(0, 2 * n + 1, 2),
+    )  # fmt: skip
+    debug = tmp_path / "debug.mp4"
+    result = composite(clip, tmp_path / "o.mp4", "shell.npz", "--debug-out", debug,
+                       "--features", features)  # fmt: skip
+    assert result.exit_code == 0, result.output
+    frames = frames_of(debug).astype(int)
+    ring = frames[:, 52:69, 52:69]  # around (60, 60): a cyan ring (class 0)
+    cyan = (ring[..., 1] > 180) & (ring[..., 2] > 180) & (ring[..., 0] < 100)
+    assert cyan.any(axis=(1, 2)).all()
+    ring = frames[:, 52:69, 252:269]  # around (260, 60): red (class 2)
+    red = (ring[..., 0] > 180) & (ring[..., 1] < 100) & (ring[..., 2] < 100)
+    assert red.any(axis=(1, 2)).all()
+    np.savez(features, format=np.array("mirrorfit.features"), marker_xy=xy[:2],
+             marker_class=np.int8([0, 2]), marker_offsets=np.array([0, 2]))  # fmt: skip
+    out = tmp_path / "again.mp4"
+    line = one_error_line(composite(clip, out, "shell.npz", "--debug-out", tmp_path / "d.mp4",
+                                    "--features", features))  # fmt: skip
+    assert "features.npz" in line and "frames" in line and not out.exists()
+
+
 def test_garment_shows_where_it_projects_and_nowhere_far_from_it(clip, tmp_path):
     out = tmp_path / "out.mp4"
     result = composite(clip, out, "shell.npz", "--quiet")  # no --pose: nothing hides it
@@ -233,6 +261,8 @@ def test_bad_inputs_are_one_error_line_and_no_output(clip, tmp_path):
             assert word in line, (change, line)
         assert not out.exists()
         assert not [p for p in tmp_path.iterdir() if "partial" in p.name]
+    line = one_error_line(composite(clip, out, "shell.npz", "--mesh", "proxy"))
+    assert "shell.npz" in line and "proxy" in line and not out.exists()
 
 
 def test_config_file_matches_the_defaults_and_options_win(clip, tmp_path):

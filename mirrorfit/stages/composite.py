@@ -15,7 +15,6 @@ full-frame colour conversions fewer, and half the bytes through the pipes.
 """
 
 import contextlib
-import json
 import resource
 import time
 from collections import deque
@@ -478,16 +477,4 @@ def run(
         garment_frames=shown,
         mesh=inputs.mesh.name,
         seconds=seconds,
-    )
-
-
-def report_json(report: CompositeReport) -> str:
-    return json.dumps(
-        {
-            "out": str(report.out),
-            "n_frames": report.n_frames,
-            "size": list(report.size),
-            "frames_per_second": report.frames_per_second,
-            "seconds": report.seconds,
-        }
     )
