@@ -224,13 +224,15 @@ def main() -> None:
     parser.add_argument("--frames", default="0:120", help="source frames of each BVH")
     parser.add_argument("--samples", type=int, default=CompositeConfig().samples)
     parser.add_argument("--preset", default=CompositeConfig().preset)
+    parser.add_argument("--mesh", default=CompositeConfig().mesh)
     parser.add_argument("--speed-only", action="store_true")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     size = tuple(int(v) for v in args.size.lower().split("x"))
-    config = CompositeConfig(samples=args.samples, preset=args.preset)
-    results = {"load_before": os.getloadavg(), "config": {"samples": config.samples}}
-    results["config"]["preset"] = config.preset
+    config = CompositeConfig(samples=args.samples, preset=args.preset, mesh=args.mesh)
+    config.validate()
+    results = {"load_before": os.getloadavg(), "cpus": os.cpu_count()}
+    results["config"] = {"samples": config.samples, "preset": config.preset, "mesh": config.mesh}
     for clip in args.clips.split(","):
         folder = prepare(clip, args.work, size, args.frames)
         out = folder / "composite.mp4"

@@ -3,16 +3,18 @@
 Per frame the garment mesh (positions from cloth.npz, normals recomputed) is drawn lit and
 coloured or textured into a multisampled target, after the skinned body has been drawn into
 the depth buffer only: where a limb is in front of the garment it hides it, and the pixel keeps
-the input video. Everything happens inside the garment's screen box (scissor), and only that
-box is resolved and read back: on llvmpipe the cost of MSAA, the resolve and the readback
-scales with the pixels touched, and the garment covers a small part of a 1440x1080 frame.
+the input video. The target covers only the garment's screen box (the projection maps the box
+onto it), and only that box is resolved and read back: on llvmpipe the cost of MSAA, the
+resolve and the readback follows the target's size, and the garment covers a small part of a
+1440x1080 frame. Within the box the cost follows the triangle count (hence composite's choice
+of the proxy mesh for small garments).
 
 The result is premultiplied RGBA of the box: colour times coverage, alpha = the share of the
-pixel's samples covered by visible garment, ready to blend with `over`.
+pixel's samples covered by visible garment, ready to blend with mirrorfit.composite.blend.
 
 Lens distortion (OpenCV k1 k2 p1 p2 k3) is applied per vertex in the vertex shader; the
-garment's render mesh has edges of well under a centimetre, so straight edges between
-distorted vertices stay within a fraction of a pixel of the true curves.
+garment's edges are a centimetre or less, so straight edges between distorted vertices stay
+within a fraction of a pixel of the true curves.
 """
 
 from dataclasses import dataclass
