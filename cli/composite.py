@@ -40,7 +40,7 @@ DEFAULTS = CompositeConfig()
     "--samples",
     type=int,
     default=None,
-    show_default=DEFAULTS.samples,
+    show_default=str(DEFAULTS.samples),
     help="MSAA samples on the garment (1, 2, 4, 8).",
 )
 @click.option(
@@ -57,7 +57,7 @@ DEFAULTS = CompositeConfig()
     show_default=DEFAULTS.preset,
     help="x264 preset.",
 )
-@click.option("--crf", type=int, default=None, show_default=DEFAULTS.crf, help="x264 quality.")
+@click.option("--crf", type=int, default=None, show_default=str(DEFAULTS.crf), help="x264 quality.")
 @common_options
 @reports_errors
 def command(
