@@ -15,6 +15,7 @@ BUILT: dict[str, str] = {
     "simulate": "cli.simulate",
     "describe": "cli.describe",
     "calibrate": "cli.calibrate",
+    "composite": "cli.composite",
 }
 
 
