@@ -19,6 +19,7 @@ from mirrorfit.errors import ConfigError
 from mirrorfit.io.bvh import read_bvh, write_bvh
 from mirrorfit.io.camera import read_camera, write_camera
 from mirrorfit.io.cloth import read_cloth, write_cloth
+from mirrorfit.io.features import FeatureSet, FrameFeatures, write_features
 from mirrorfit.io.masks import read_masks
 from mirrorfit.io.video import read_frames
 from mirrorfit.skeleton.kinematics import forward_kinematics
@@ -152,13 +153,20 @@ def test_every_frame_is_written_at_the_video_size_with_a_debug_video(clip, tmp_p
 
 def test_debug_video_draws_the_detected_markers_and_checks_their_file(clip, tmp_path):
     n = len(read_cloth(clip / "shell.npz")["positions"])
-    xy = np.tile(np.float32([[60, 60], [260, 60]]), (n, 1))  # two markers in every frame
     features = tmp_path / "features.npz"
-    np.savez(
-        features, format=np.array("mirrorfit.features"), format_version=np.array(1),
-        marker_xy=xy, marker_class=np.tile(np.int8([0, 2]), n),
-        marker_offsets=np.arange(0, 2 * n + 1, 2),
-    )  # fmt: skip
+
+    def markers_file(n_frames: int) -> None:  # two markers in every frame
+        frame = dataclasses.replace(
+            FrameFeatures.empty(),
+            has_person=True,
+            box=np.float32([40, 40, 240, 160]),
+            marker_xy=np.float32([[60, 60], [260, 60]]),
+            marker_class=np.int8([0, 2]),
+            marker_area=np.float32([30, 30]),
+        )
+        write_features(features, FeatureSet.from_frames([frame] * n_frames, (320, 240), 25.0))
+
+    markers_file(n)
     debug = tmp_path / "debug.mp4"
     result = composite(clip, tmp_path / "o.mp4", "shell.npz", "--debug-out", debug,
                        "--features", features)  # fmt: skip
@@ -170,8 +178,7 @@ def test_debug_video_draws_the_detected_markers_and_checks_their_file(clip, tmp_
     ring = frames[:, 52:69, 252:269]  # around (260, 60): red (class 2)
     red = (ring[..., 0] > 180) & (ring[..., 1] < 100) & (ring[..., 2] < 100)
     assert red.any(axis=(1, 2)).all()
-    np.savez(features, format=np.array("mirrorfit.features"), marker_xy=xy[:2],
-             marker_class=np.int8([0, 2]), marker_offsets=np.array([0, 2]))  # fmt: skip
+    markers_file(1)
     out = tmp_path / "again.mp4"
     line = one_error_line(composite(clip, out, "shell.npz", "--debug-out", tmp_path / "d.mp4",
                                     "--features", features))  # fmt: skip

@@ -34,14 +34,13 @@ from mirrorfit.errors import InputError
 from mirrorfit.io.bvh import read_bvh
 from mirrorfit.io.camera import Camera, read_camera
 from mirrorfit.io.cloth import read_cloth
+from mirrorfit.io.features import FeatureSet, read_features
 from mirrorfit.io.masks import mask_indices, mask_name, read_mask
 from mirrorfit.io.video import IMAGE_SUFFIXES, VideoWriter, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.skeleton.model import Motion
 
 CHUNK_FRAMES = 32  # poses skinned per batch: memory stays flat whatever the clip length
-FEATURES_FORMAT = "mirrorfit.features"
-FEATURES_FORMAT_VERSION = 1
 RATE_TOLERANCE = 0.01  # relative frame-rate difference accepted between video, cloth and pose
 
 
@@ -93,42 +92,12 @@ def probe_video(source: str | Path) -> VideoInfo:
     return VideoInfo(int(n_frames), tuple(int(v) for v in meta["size"]), meta.get("fps") or None)
 
 
-@dataclass
-class MarkerDetections:
-    """features.npz's detected markers (docs/pose_pipeline.md): frame i's are rows
-    offsets[i]:offsets[i + 1] of xy and hue_class."""
-
-    xy: np.ndarray
-    hue_class: np.ndarray
-    offsets: np.ndarray
-
-    def frame(self, index: int) -> tuple[np.ndarray, np.ndarray]:
-        rows = slice(int(self.offsets[index]), int(self.offsets[index + 1]))
-        return self.xy[rows], self.hue_class[rows]
-
-
-def read_marker_detections(path: str | Path, n_frames: int) -> MarkerDetections:
-    """The markers of a features.npz, checked against the video's frame count."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (OSError, ValueError) as exc:
-        raise InputError(path, f"not a readable npz file ({exc})") from None
-    if str(arrays.get("format", "")) != FEATURES_FORMAT:
-        raise InputError(path, f"not a features file (format {arrays.get('format')!s})")
-    if int(arrays.get("format_version", 0)) > FEATURES_FORMAT_VERSION:
-        raise InputError(path, "features format_version is newer than this mirrorfit")
-    missing = [k for k in ("marker_xy", "marker_class", "marker_offsets") if k not in arrays]
-    if missing:
-        raise InputError(path, f"features file lacks {', '.join(missing)}")
-    xy, cls, offsets = arrays["marker_xy"], arrays["marker_class"], arrays["marker_offsets"]
-    if len(offsets) != n_frames + 1:
-        raise InputError(path, f"has {len(offsets) - 1} frames, the video {n_frames}")
-    if xy.shape != (len(cls), 2) or offsets[-1] != len(cls) or np.any(np.diff(offsets) < 0):
-        raise InputError(path, "marker_xy, marker_class and marker_offsets disagree")
-    return MarkerDetections(xy.astype(np.float32), cls.astype(np.int64), offsets.astype(np.int64))
+def read_marker_features(path: str | Path, n_frames: int) -> FeatureSet:
+    """The features.npz whose markers the debug video draws, checked against the video."""
+    features = read_features(path)
+    if features.n_frames != n_frames:
+        raise InputError(path, f"has {features.n_frames} frames, the video {n_frames}")
+    return features
 
 
 @dataclass
@@ -146,7 +115,7 @@ class Inputs:
     body_scale: float  # camera world units per pose unit
     masks: Path | None
     mask_frames: set[int]
-    markers: MarkerDetections | None
+    markers: FeatureSet | None  # features.npz, for the detected markers
     texture: np.ndarray | None
     rgb: tuple[float, float, float]
     mesh: "GarmentMesh | None" = None
@@ -225,7 +194,7 @@ def open_inputs(
         mask_frames = set(mask_indices(masks))
         if not mask_frames:
             raise InputError(masks, "no masks (NNNNNN.png) in this folder")
-    markers = None if features is None else read_marker_detections(features, info.n_frames)
+    markers = None if features is None else read_marker_features(features, info.n_frames)
     rgb, texture_path = garment_look(cloth["config"], config)
     texture = read_texture(texture_path) if texture_path else None
     inputs = Inputs(
@@ -318,7 +287,7 @@ def debug_frame(
             raise InputError(inputs.masks / mask_name(index), "mask size differs from the video's")
         draw_mask_outline(image, mask)
     if inputs.markers is not None:
-        draw_markers(image, *inputs.markers.frame(index))
+        draw_markers(image, *inputs.markers.markers(index)[:2])
     if joints is not None:
         pixels, depth = inputs.camera.project(joints * inputs.body_scale)
         draw_skeleton(image, pixels, inputs.motion.skeleton.parents, depth > 0)
