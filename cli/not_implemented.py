@@ -6,8 +6,6 @@ from cli.common import fail
 
 PENDING = {
     "calibrate": "Calibrate a camera from a checkerboard video.",
-    "train-seg": "Learn segmentation lookup tables from masked frames.",
-    "segment": "Segment the person in every frame.",
     "describe": "Compute per-frame marker and gradient descriptors.",
     "train-rvm": "Train the RVM pose regressor.",
     "reconstruct": "Reconstruct a 3D pose per frame as BVH.",

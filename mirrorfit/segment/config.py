@@ -1,0 +1,88 @@
+"""Segmentation settings (paper 3.1.1): what `train-seg` learns and how `segment` solves.
+
+`TablesConfig` fixes the lookup tables' bins and smoothing (stored in the model);
+`SegmentConfig` holds the energy's weights and switches, the coarse-to-fine solve and the
+post-processing, and may change between runs of `segment` on the same model.
+configs/segmentation.toml holds the same defaults under [train_seg] and [segment].
+"""
+
+from dataclasses import dataclass
+
+from mirrorfit.errors import ConfigError
+
+TERMS = ("C", "N", "G", "M", "T")
+
+
+@dataclass
+class TablesConfig:
+    hue_bins: int = 32  # colour table C: hue bins (hue is circular)
+    saturation_bins: int = 32  # colour table C: saturation bins
+    gradient_bins: int = 16  # G: bins of |horizontal| and |vertical| gradient; M: of magnitude
+    change_bins: int = 8  # M: bins of the temporal intensity change |I_t - I_t-1|
+    difference_bins: int = 12  # N: bins of the hue and of the saturation difference
+    # N also bins the luma difference (1: hue and saturation only, as the paper): 4:2:0 video
+    # blurs hue and saturation over two pixels, luma stays sharp at the silhouette.
+    luma_difference_bins: int = 6
+    pseudo_count: float = 1.0  # added to every bin, so that no likelihood is zero
+    blur_bins: float = 0.75  # Gaussian smoothing of the counts, in bins (0: none)
+    scales: tuple[int, ...] = (1, 2, 4, 8)  # image scales (1/s) with their own tables
+    # Full-resolution tables learn only from pixels this near a mask boundary: the band that
+    # the coarse-to-fine solve refines (0: every pixel, as a full-resolution solve wants).
+    fine_band_px: int = 8
+
+    def validate(self) -> None:
+        for name in ("hue_bins", "saturation_bins", "gradient_bins", "change_bins"):
+            if not 2 <= getattr(self, name) <= 256:
+                raise ConfigError(f"train_seg.{name} must be within 2..256")
+        if not 1 <= self.luma_difference_bins <= 32:
+            raise ConfigError("train_seg.luma_difference_bins must be within 1..32")
+        if not 2 <= self.difference_bins <= 128:
+            raise ConfigError("train_seg.difference_bins must be within 2..128")
+        if self.pseudo_count <= 0:
+            raise ConfigError("train_seg.pseudo_count must be positive (no infinite bin)")
+        if self.blur_bins < 0:
+            raise ConfigError("train_seg.blur_bins must not be negative")
+        if not 0 <= self.fine_band_px <= 64:
+            raise ConfigError("train_seg.fine_band_px must be within 0..64")
+        if 1 not in self.scales or any(s not in (1, 2, 4, 8, 16) for s in self.scales):
+            raise ConfigError("train_seg.scales must hold 1 and only values of 1, 2, 4, 8, 16")
+
+
+@dataclass
+class SegmentConfig:
+    sigma_c: float = 1.0  # weight of colour C (hue x saturation)
+    sigma_n: float = 1.0  # weight of the neighbourhood term N (pairwise)
+    sigma_g: float = 1.0  # weight of gradient G
+    sigma_m: float = 1.0  # weight of motion M (needs the previous frame's labels)
+    sigma_t: float = 1.0  # weight of temporal T (needs the two previous frames' labels)
+    use_c: bool = True  # switches for ablations
+    use_n: bool = True
+    use_g: bool = True
+    use_m: bool = True
+    use_t: bool = True
+    use_prior: bool = True  # -log p(label) where T cannot act (first frames, or T off)
+    coarse_factor: int = 4  # solve at 1/coarse_factor first (1: one full-resolution solve)
+    band_px: int = 3  # refine this many full-resolution pixels beyond the coarse cell boundary
+    connectivity: int = 4  # 4 or 8 neighbours in the graph
+    largest_component: bool = True  # keep only the largest foreground component
+    fill_holes_max_area: float = 0.0005  # fill background holes up to this share of the image
+    writer_threads: int = 2  # PNG writers beside the solver
+    queue_frames: int = 4  # decoded frames waiting for the solver
+
+    def validate(self) -> None:
+        for term in TERMS:
+            if getattr(self, f"sigma_{term.lower()}") < 0:
+                raise ConfigError(f"segment.sigma_{term.lower()} must not be negative")
+        if self.coarse_factor not in (1, 2, 4, 8, 16):
+            raise ConfigError("segment.coarse_factor must be 1, 2, 4, 8 or 16")
+        if not 0 <= self.band_px <= 64:
+            raise ConfigError("segment.band_px must be within 0..64")
+        if self.connectivity not in (4, 8):
+            raise ConfigError("segment.connectivity must be 4 or 8")
+        if not 0 <= self.fill_holes_max_area <= 1:
+            raise ConfigError("segment.fill_holes_max_area must be within 0..1")
+        if not 1 <= self.writer_threads <= 16 or not 1 <= self.queue_frames <= 64:
+            raise ConfigError("segment.writer_threads and queue_frames must be within 1..16/64")
+
+    def uses(self, term: str) -> bool:
+        return getattr(self, f"use_{term.lower()}") and getattr(self, f"sigma_{term.lower()}") > 0

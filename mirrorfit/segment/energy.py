@@ -1,0 +1,161 @@
+"""The energy of eq. 7 over a set of pixels, minimised by one PyMaxflow graph cut.
+
+The pixels to label ("nodes") may be every pixel of an image (the coarse solve) or a narrow
+band of it (the refinement); the others keep fixed labels, and their pairwise terms with
+nodes become unaries. A pairwise term E(a_p, a_q) of the learned N table is split exactly
+(Kolmogorov and Zabih 2004) into unaries and one edge of weight
+E(0,1) + E(1,0) - E(0,0) - E(1,1), clipped at zero to stay submodular.
+"""
+
+import time
+from dataclasses import dataclass
+
+import maxflow
+import numpy as np
+
+from mirrorfit.segment.config import SegmentConfig
+from mirrorfit.segment.features import DIRECTIONS, FrameFeatures
+
+
+@dataclass
+class LevelTables:
+    """One scale's tables turned into what a solve needs: differences F - B and edge parts."""
+
+    colour: np.ndarray  # (n_colour,) C[1] - C[0], weighted
+    gradient: np.ndarray  # (n_gradient,)
+    motion: np.ndarray  # (2 * n_motion,): [a_t-1 * n_motion + bin]
+    temporal: np.ndarray  # (4,): [a_t-1 * 2 + a_t-2]
+    prior: float
+    edge: np.ndarray  # (n_diff,) weight of the cut between a background p and a person q
+    edge_p: np.ndarray  # (n_diff,) added to p's F - B when the edge is in the graph
+    edge_q: np.ndarray  # (n_diff,) added to q's F - B
+    fixed_q: np.ndarray  # (2, n_diff) p's F - B when q is fixed to label [l_q]
+    fixed_p: np.ndarray  # (2, n_diff) q's F - B when p is fixed to label [l_p]
+    use: dict
+
+    @classmethod
+    def build(cls, tables: dict, config: SegmentConfig) -> "LevelTables":
+        use = {t: config.uses(t) for t in "CNGMT"}
+        use["prior"] = config.use_prior
+        c = tables["C"][1] - tables["C"][0]
+        g = tables["G"][1] - tables["G"][0]
+        m = (tables["M"][1] - tables["M"][0]).reshape(-1)
+        t = (tables["T"][1] - tables["T"][0]).reshape(-1)
+        n = tables["N"] * config.sigma_n
+        e00, e01, e10, e11 = n[0, 0], n[0, 1], n[1, 0], n[1, 1]
+        return cls(
+            colour=(config.sigma_c * c).astype(np.float32),
+            gradient=(config.sigma_g * g).astype(np.float32),
+            motion=(config.sigma_m * m).astype(np.float32),
+            temporal=(config.sigma_t * t).astype(np.float32),
+            prior=float(tables["prior"][1] - tables["prior"][0]),
+            edge=np.maximum(e01 + e10 - e00 - e11, 0).astype(np.float32),
+            edge_p=(e10 - e00).astype(np.float32),
+            edge_q=(e11 - e10).astype(np.float32),
+            fixed_q=np.stack([e10 - e00, e11 - e01]).astype(np.float32),
+            fixed_p=np.stack([e01 - e00, e11 - e10]).astype(np.float32),
+            use=use,
+        )
+
+
+def unary(
+    lt: LevelTables,
+    feats: FrameFeatures,
+    pix: np.ndarray,
+    motion: np.ndarray | None,
+    prev1: np.ndarray | None,
+    prev2: np.ndarray | None,
+) -> np.ndarray:
+    """F - B cost of the pixels `pix` (flat indices into the image of `feats`)."""
+    cost = np.zeros(len(pix), np.float32)
+    if lt.use["C"]:
+        cost += lt.colour[feats.colour.ravel()[pix]]
+    if lt.use["G"]:
+        cost += lt.gradient[feats.gradient.ravel()[pix]]
+    n_motion = len(lt.motion) // 2
+    if lt.use["M"] and prev1 is not None:
+        cost += lt.motion[prev1.ravel()[pix].astype(np.int32) * n_motion + motion.ravel()[pix]]
+    if lt.use["T"] and prev2 is not None:
+        cost += lt.temporal[prev1.ravel()[pix].astype(np.int32) * 2 + prev2.ravel()[pix]]
+    elif lt.use["prior"]:
+        cost += lt.prior
+    return cost
+
+
+def solve(
+    lt: LevelTables,
+    feats: FrameFeatures,
+    nodes: np.ndarray,
+    fixed: np.ndarray,
+    cost: np.ndarray,
+    connectivity: int,
+    seconds: dict[str, float] | None = None,
+) -> np.ndarray:
+    """Labels (0/1, uint8) of the image: `fixed` outside the bool mask `nodes`, cut inside.
+
+    cost: the F - B unaries of the node pixels, in the order of np.flatnonzero(nodes).
+    """
+    h, w = nodes.shape
+    pix = np.flatnonzero(nodes)
+    n = len(pix)
+    labels = fixed.copy()
+    if n == 0:
+        return labels
+    index = np.full(h * w, -1, np.int32)
+    index[pix] = np.arange(n, dtype=np.int32)
+    ys, xs = np.divmod(pix, w)
+    hue, sat, gray = feats.hue.ravel(), feats.sat.ravel(), feats.gray.ravel()
+    fixed_flat = fixed.ravel()
+    cost = cost.astype(np.float64)
+    edges_i, edges_j, edges_w = [], [], []
+    use_n = lt.use["N"]
+    for dy, dx in DIRECTIONS[: 2 if connectivity == 4 else 4]:
+        if not use_n:
+            break
+        scale = 1.0 if dy == 0 or dx == 0 else 1.0 / np.sqrt(2.0)
+        # Node p and its neighbour q = p + (dy, dx).
+        ok = (ys + dy < h) & (xs + dx >= 0) & (xs + dx < w)
+        p = pix[ok]
+        q = p + dy * w + dx
+        diff = feats.q.difference(hue[p], sat[p], gray[p], hue[q], sat[q], gray[q])
+        jq = index[q]
+        both = jq >= 0
+        ip = index[p]
+        edges_i.append(ip[both])
+        edges_j.append(jq[both])
+        edges_w.append(scale * lt.edge[diff[both]])
+        cost += scale * np.bincount(ip[both], lt.edge_p[diff[both]], minlength=n)
+        cost += scale * np.bincount(jq[both], lt.edge_q[diff[both]], minlength=n)
+        alone = ~both
+        cost += scale * np.bincount(
+            ip[alone], lt.fixed_q[fixed_flat[q[alone]], diff[alone]], minlength=n
+        )
+        # Node q whose neighbour p = q - (dy, dx) is fixed.
+        ok = (ys - dy >= 0) & (xs - dx >= 0) & (xs - dx < w)
+        q = pix[ok]
+        p = q - dy * w - dx
+        lone = index[p] < 0
+        q, p = q[lone], p[lone]
+        diff = feats.q.difference(hue[p], sat[p], gray[p], hue[q], sat[q], gray[q])
+        cost += scale * np.bincount(index[q], lt.fixed_p[fixed_flat[p], diff], minlength=n)
+    t0 = time.thread_time()
+    graph = maxflow.Graph[float](n, sum(len(e) for e in edges_i))
+    graph.add_nodes(n)  # ids 0..n-1
+    ids = np.arange(n)
+    if edges_i:
+        i = np.concatenate(edges_i)
+        if len(i):
+            weights = np.concatenate(edges_w).astype(np.float64)
+            graph.add_edges(i, np.concatenate(edges_j), weights, np.zeros_like(weights))
+    # A person pixel ends on the sink side and pays the source capacity.
+    graph.add_grid_tedges(ids, np.maximum(cost, 0), np.maximum(-cost, 0))
+    t1 = time.thread_time()
+    graph.maxflow()
+    person = graph.get_grid_segments(ids)
+    labels.ravel()[pix] = person
+    if seconds is not None:
+        t2 = time.thread_time()
+        seconds["graph"] = seconds.get("graph", 0.0) + t1 - t0
+        seconds["maxflow"] = seconds.get("maxflow", 0.0) + t2 - t1
+        seconds["nodes"] = seconds.get("nodes", 0.0) + n
+    return labels

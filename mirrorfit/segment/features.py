@@ -1,0 +1,132 @@
+"""Quantised per-pixel features of the five lookup tables (paper eqs. 2-6).
+
+Every feature becomes a small integer bin through a 256-entry lookup table (OpenCV's LUT), so
+that training is a bincount and segmentation a table lookup. Bins are spaced by the square
+root of the value: small differences and gradients, the common ones, get fine bins.
+"""
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from mirrorfit.segment.config import TablesConfig
+
+# The 3x3 neighbourhood as four directions (the other four are their reverses).
+DIRECTIONS = ((0, 1), (1, 0), (1, 1), (1, -1))
+
+
+def _sqrt_bins(n_bins: int, top: float) -> np.ndarray:
+    values = np.minimum(np.arange(256, dtype=np.float64), top)
+    return np.minimum((n_bins * np.sqrt(values / (top + 1e-9))).astype(np.int64), n_bins - 1)
+
+
+@dataclass(frozen=True)
+class Quantiser:
+    """The lookup tables from values (0..255) to bins, and the size of every feature."""
+
+    config: TablesConfig
+
+    def __post_init__(self) -> None:
+        c = self.config
+        lin = np.arange(256)
+        object.__setattr__(self, "hue_lut", (lin * c.hue_bins // 256).astype(np.uint8))
+        object.__setattr__(self, "sat_lut", (lin * c.saturation_bins // 256).astype(np.uint8))
+        # Sobel 3x3 gradients reach 4 * 255; they are scaled by 1/4 into 0..255 first.
+        object.__setattr__(self, "grad_lut", _sqrt_bins(c.gradient_bins, 160).astype(np.uint8))
+        object.__setattr__(self, "change_lut", _sqrt_bins(c.change_bins, 96).astype(np.uint8))
+        hue_wrap = np.minimum(lin, 256 - lin)  # hue is circular: |dh| of 250 is 6
+        hue_diff = np.minimum(
+            (c.difference_bins * np.sqrt(hue_wrap / 128.0)).astype(np.int64), c.difference_bins - 1
+        )
+        object.__setattr__(self, "hue_diff_lut", hue_diff.astype(np.uint8))
+        object.__setattr__(
+            self, "sat_diff_lut", _sqrt_bins(c.difference_bins, 160).astype(np.uint8)
+        )
+        luma = _sqrt_bins(c.luma_difference_bins, 96).astype(np.uint8)
+        object.__setattr__(self, "luma_diff_lut", luma)
+
+    @property
+    def n_colour(self) -> int:
+        return self.config.hue_bins * self.config.saturation_bins
+
+    @property
+    def n_gradient(self) -> int:
+        return self.config.gradient_bins**2
+
+    @property
+    def n_motion(self) -> int:
+        return self.config.gradient_bins * self.config.change_bins
+
+    @property
+    def n_difference(self) -> int:
+        return self.config.difference_bins**2 * self.config.luma_difference_bins
+
+    def difference(self, hue_p, sat_p, gray_p, hue_q, sat_q, gray_q) -> np.ndarray:
+        """N's bin of pixel pairs: (hue, saturation[, luma] difference), any shape."""
+        c = self.config
+        dh = self.hue_diff_lut[np.abs(hue_p.astype(np.int16) - hue_q).astype(np.uint8)]
+        ds = self.sat_diff_lut[np.abs(sat_p.astype(np.int16) - sat_q)]
+        index = dh.astype(np.int32) * c.difference_bins + ds
+        if c.luma_difference_bins > 1:
+            dl = self.luma_diff_lut[np.abs(gray_p.astype(np.int16) - gray_q)]
+            index = index * c.luma_difference_bins + dl
+        return index
+
+
+class FrameFeatures:
+    """Features of one RGB image (a whole frame at some scale, or a crop of one)."""
+
+    def __init__(self, rgb: np.ndarray, quantiser: Quantiser):
+        self.q = quantiser
+        hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL)
+        self.hue = np.ascontiguousarray(hsv[..., 0])
+        self.sat = np.ascontiguousarray(hsv[..., 1])
+        self.gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        c = quantiser.config
+        hue_bin = cv2.LUT(self.hue, quantiser.hue_lut)
+        sat_bin = cv2.LUT(self.sat, quantiser.sat_lut)
+        self.colour = hue_bin.astype(np.int32) * c.saturation_bins + sat_bin
+        gx = cv2.convertScaleAbs(cv2.Sobel(self.gray, cv2.CV_16S, 1, 0, ksize=3), alpha=0.25)
+        gy = cv2.convertScaleAbs(cv2.Sobel(self.gray, cv2.CV_16S, 0, 1, ksize=3), alpha=0.25)
+        gx_bin = cv2.LUT(gx, quantiser.grad_lut)
+        gy_bin = cv2.LUT(gy, quantiser.grad_lut)
+        self.gradient = gx_bin.astype(np.int32) * c.gradient_bins + gy_bin
+        self.magnitude = cv2.LUT(cv2.max(gx, gy), quantiser.grad_lut)
+
+    def motion(self, previous_gray: np.ndarray) -> np.ndarray:
+        """M's bin: (gradient magnitude, temporal change against the previous image)."""
+        change = cv2.LUT(cv2.absdiff(self.gray, previous_gray), self.q.change_lut)
+        return self.magnitude.astype(np.int32) * self.q.config.change_bins + change
+
+    def neighbour_pairs(self, dy: int, dx: int) -> tuple[tuple[slice, slice], tuple[slice, slice]]:
+        """Slices selecting every pixel p and its neighbour q = p + (dy, dx) inside the image."""
+        h, w = self.hue.shape
+        ys_p = slice(0, h - dy)
+        ys_q = slice(dy, h)
+        xs_p = slice(max(0, -dx), w - max(0, dx))
+        xs_q = slice(max(0, dx), w - max(0, -dx))
+        return (ys_p, xs_p), (ys_q, xs_q)
+
+    def difference_dense(self, dy: int, dx: int) -> tuple[np.ndarray, tuple, tuple]:
+        p, q = self.neighbour_pairs(dy, dx)
+        diff = self.q.difference(
+            self.hue[p], self.sat[p], self.gray[p], self.hue[q], self.sat[q], self.gray[q]
+        )
+        return diff, p, q
+
+
+def scaled(image: np.ndarray, scale: int) -> np.ndarray:
+    """The image at 1/scale (area averaging), or itself at scale 1."""
+    if scale == 1:
+        return image
+    h, w = image.shape[:2]
+    return cv2.resize(image, (w // scale, h // scale), interpolation=cv2.INTER_AREA)
+
+
+def scaled_labels(labels: np.ndarray, scale: int) -> np.ndarray:
+    """0/1 labels at 1/scale: a coarse pixel is foreground when most of it is."""
+    if scale == 1:
+        return labels
+    small = scaled(labels.astype(np.uint8) * np.uint8(255), scale)
+    return (small > 127).astype(np.uint8)

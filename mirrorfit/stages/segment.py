@@ -1,0 +1,170 @@
+"""`segment`: the person mask of every frame, by the learned tables and a graph cut per frame.
+
+Three things run side by side: a thread decodes frames (ffmpeg itself is a process), the
+main thread solves, and a small pool writes the PNGs. Queues are bounded, so memory does not
+grow with the clip's length.
+"""
+
+import queue
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import imageio_ffmpeg
+
+from mirrorfit.errors import InputError
+from mirrorfit.io.atomic import atomic_dir
+from mirrorfit.io.masks import write_mask
+from mirrorfit.io.video import IMAGE_SUFFIXES, read_frames
+from mirrorfit.progress import Progress, no_progress
+from mirrorfit.segment.config import SegmentConfig
+from mirrorfit.segment.model import load_model
+from mirrorfit.segment.segmenter import Segmenter
+from mirrorfit.synth.config import parse_frames
+
+_END = object()
+
+
+@dataclass
+class SegmentReport:
+    out: Path
+    frames: int
+    seconds: float
+    frames_per_second: float
+    parts: dict = field(default_factory=dict)  # CPU seconds per frame of the solver's parts
+
+
+def video_frame_count(video: Path) -> int:
+    """Frames in a video file (from its duration and rate) or an image folder."""
+    if video.is_dir():
+        count = sum(1 for p in video.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if count == 0:
+            raise InputError(video, "no PNG or JPEG frames in this folder")
+        return count
+    if not video.is_file():
+        raise InputError(video, "no such video file or frame folder")
+    try:
+        reader = imageio_ffmpeg.read_frames(str(video))
+        meta = next(reader)
+        reader.close()
+    except (OSError, RuntimeError, StopIteration) as exc:
+        raise InputError(video, f"not a readable video ({str(exc).splitlines()[0]})") from None
+    fps, duration = float(meta.get("fps") or 0), float(meta.get("duration") or 0)
+    return max(1, round(fps * duration))
+
+
+def frame_range(frames: str | None, n_frames: int, video: Path) -> tuple[int, int]:
+    """The frames A:B (B excluded) of a clip of n_frames; outside the clip is an error."""
+    from mirrorfit.errors import ConfigError
+
+    try:
+        start, stop = parse_frames(frames or ":")
+    except ConfigError as exc:
+        raise InputError(video, f"--frames: {exc}") from None
+    stop = n_frames if stop is None else stop
+    if start >= n_frames or stop > n_frames:
+        raise InputError(
+            video, f"--frames {frames} is outside the video, which has {n_frames} frames"
+        )
+    return start, stop
+
+
+class _Decoder(threading.Thread):
+    """Decodes frames start..stop-1 into a bounded queue."""
+
+    def __init__(self, video: Path, start: int, stop: int, depth: int):
+        super().__init__(daemon=True)
+        self.video, self.start_index, self.stop_index = video, start, stop
+        self.frames: queue.Queue = queue.Queue(maxsize=depth)
+        self.cancelled = threading.Event()
+
+    def run(self) -> None:
+        try:
+            for index, frame in enumerate(read_frames(self.video)):
+                if self.cancelled.is_set() or index >= self.stop_index:
+                    break
+                if index >= self.start_index:
+                    self._put((index, frame))
+            self._put(_END)
+        except BaseException as exc:  # handed to the solver's thread
+            self._put(exc)
+
+    def _put(self, item) -> None:
+        while not self.cancelled.is_set():
+            try:
+                self.frames.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+
+    def __iter__(self):
+        while True:
+            item = self.frames.get()
+            if item is _END:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+
+
+def run(
+    video: str | Path,
+    model_path: str | Path,
+    out: str | Path,
+    config: SegmentConfig | None = None,
+    frames: str | None = None,
+    progress: Progress = no_progress,
+) -> SegmentReport:
+    config = config or SegmentConfig()
+    config.validate()
+    video, model_path = Path(video), Path(model_path)
+    model = load_model(model_path)
+    if config.coarse_factor not in model.tables:
+        raise InputError(
+            model_path,
+            f"the model has no tables at scale 1/{config.coarse_factor} "
+            f"(it has {', '.join(f'1/{s}' for s in sorted(model.tables))})",
+        )
+    n_video = video_frame_count(video)
+    start, stop = frame_range(frames, n_video, video)
+    first = next(iter(read_frames(video)))
+    size = (first.shape[1], first.shape[0])
+    if size != tuple(model.frame_size):
+        raise InputError(
+            video,
+            f"frames are {size[0]}x{size[1]}, the model {model_path} was trained on "
+            f"{model.frame_size[0]}x{model.frame_size[1]}",
+        )
+    del first
+    segmenter = Segmenter(model.tables, model.config, config)
+    t0 = time.perf_counter()
+    decoder = _Decoder(video, start, stop, config.queue_frames)
+    done = 0
+    with atomic_dir(out) as tmp, ThreadPoolExecutor(config.writer_threads) as writers:
+        pending = []
+        decoder.start()
+        try:
+            for index, frame in decoder:
+                mask = segmenter(frame)
+                pending.append(writers.submit(write_mask, tmp, index, mask * 255))
+                if len(pending) > 2 * config.writer_threads:
+                    pending.pop(0).result()
+                done += 1
+                progress(done, stop - start, "segment")
+            for job in pending:
+                job.result()
+        finally:
+            decoder.cancelled.set()
+            decoder.join()
+        if done != stop - start:
+            raise InputError(
+                video, f"--frames {frames or ':'}: the video ended after {start + done} frames"
+            )
+    seconds = time.perf_counter() - t0
+    parts = {k: v / max(done, 1) for k, v in segmenter.seconds.items()}
+    for scale, named in segmenter.parts.items():
+        for k, v in named.items():
+            parts[f"{k}@1/{scale}"] = v / max(done, 1)
+    return SegmentReport(Path(out), done, seconds, done / seconds if seconds > 0 else 0.0, parts)

@@ -1,0 +1,267 @@
+"""Segmentation (paper 3.1.1): the learned tables, and `train-seg` + `segment` on a small clip."""
+
+import dataclasses
+import json
+import shutil
+import tomllib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from cli.main import main
+from mirrorfit.config import from_dict
+from mirrorfit.io.bvh import write_bvh
+from mirrorfit.io.video import VideoWriter, read_frames
+from mirrorfit.segment.config import SegmentConfig, TablesConfig
+from mirrorfit.segment.model import load_model
+from mirrorfit.segment.tables import NotFittedError, SegmentationTables
+from mirrorfit.skeleton.procedural import generate
+
+ROOT = Path(__file__).resolve().parents[1]
+N_FRAMES = 30
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, [*map(str, args)])
+
+
+def one_error_line(result) -> str:
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert result.exit_code == 1, result.output
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory) -> Path:
+    """A 320x240 synth clip (dynamic room) of a walk, with its true masks."""
+    root = tmp_path_factory.mktemp("seg")
+    bvh = root / "walk.bvh"
+    write_bvh(bvh, generate("walk", 40, seed=1))
+    out = root / "clip"
+    result = invoke(
+        "synth", "--motion", bvh, "--out", out, "--size", "320x240", "--seed", 5, "--quiet"
+    )
+    assert result.exit_code == 0, result.output
+    assert len(list((out / "masks").glob("*.png"))) >= N_FRAMES
+    return out
+
+
+@pytest.fixture(scope="module")
+def user_masks(clip, tmp_path_factory) -> Path:
+    """What a user draws: masks for 12 successive frames only."""
+    folder = tmp_path_factory.mktemp("drawn") / "masks"
+    folder.mkdir()
+    for i in range(12):
+        shutil.copy(clip / "masks" / f"{i:06d}.png", folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def model(clip, user_masks, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("model") / "seg.npz"
+    result = invoke("train-seg", "--video", clip / "video.mp4", "--masks", user_masks, "--out", out)
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum() / max((a | b).sum(), 1))
+
+
+def test_tables_are_finite_normalised_likelihoods(model):
+    loaded = load_model(model)
+    assert loaded.frame_size == (320, 240)
+    assert sorted(loaded.tables) == list(TablesConfig().scales)
+    for tables in loaded.tables.values():
+        for name in ("C", "G"):
+            p = np.exp(-tables[name].astype(np.float64))
+            assert np.isfinite(tables[name]).all()
+            np.testing.assert_allclose(p.sum(axis=-1), 1.0, rtol=1e-4)  # per label
+        for name in ("N", "M"):
+            p = np.exp(-tables[name].astype(np.float64))
+            np.testing.assert_allclose(p.sum(axis=-1), np.ones((2, 2)), rtol=1e-4)
+        t = np.exp(-tables["T"].astype(np.float64))
+        np.testing.assert_allclose(t.sum(axis=0), np.ones((2, 2)), rtol=1e-6)
+        # A pixel that was the person twice most likely stays the person.
+        assert t[1, 1, 1] > 0.9 and t[0, 0, 0] > 0.9
+
+
+def test_an_unfitted_model_refuses():
+    with pytest.raises(NotFittedError):
+        SegmentationTables().check_fitted()
+
+
+def test_segments_the_clip_with_high_iou(clip, model, tmp_path):
+    out = tmp_path / "pred"
+    result = invoke("segment", "--video", clip / "video.mp4", "--model", model, "--out", out)
+    assert result.exit_code == 0, result.output
+    names = sorted(p.name for p in out.glob("*.png"))
+    n = len(list((clip / "masks").glob("*.png")))
+    assert names == [f"{i:06d}.png" for i in range(n)]
+    scores = []
+    for name in names:
+        pred = cv2.imread(str(out / name), cv2.IMREAD_UNCHANGED)
+        assert pred.dtype == np.uint8 and pred.ndim == 2 and set(np.unique(pred)) <= {0, 255}
+        truth = cv2.imread(str(clip / "masks" / name), cv2.IMREAD_GRAYSCALE) > 127
+        scores.append(iou(pred > 0, truth))
+    assert np.mean(scores) > 0.9 and min(scores) > 0.8, scores
+
+
+def test_frames_select_and_name_by_frame_index(clip, model, tmp_path):
+    out = tmp_path / "pred"
+    result = invoke(
+        "segment", "--video", clip / "video.mp4", "--model", model, "--out", out,
+        "--frames", "5:9", "--quiet",
+    )  # fmt: skip
+    assert result.exit_code == 0 and result.output == ""
+    assert sorted(p.name for p in out.glob("*.png")) == [f"{i:06d}.png" for i in range(5, 9)]
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    assert cv2.imwrite(str(path), image)
+
+
+@pytest.fixture
+def bad_masks(clip, tmp_path):
+    def make(kind: str) -> Path:
+        folder = tmp_path / f"masks_{kind}"
+        folder.mkdir()
+        for i in range(6):
+            shutil.copy(clip / "masks" / f"{i:06d}.png", folder)
+        target = folder / "000003.png"
+        if kind == "gaps":
+            for i in (1, 3, 4):
+                (folder / f"{i:06d}.png").unlink()
+        elif kind == "rgb":
+            _write_png(target, cv2.cvtColor(cv2.imread(str(target)), cv2.COLOR_BGR2RGB))
+        elif kind == "16bit":
+            _write_png(target, cv2.imread(str(target), 0).astype(np.uint16) * 257)
+        elif kind == "empty":
+            _write_png(target, np.zeros((240, 320), np.uint8))
+        return folder
+
+    return make
+
+
+@pytest.mark.parametrize(
+    "kind, words",
+    [
+        ("gaps", "at least 3 successive masked frames"),
+        ("rgb", "single-channel 8-bit"),
+        ("16bit", "single-channel 8-bit"),
+        ("empty", "empty"),
+    ],
+)
+def test_bad_masks_are_one_error_naming_the_file_and_no_model(
+    clip, bad_masks, tmp_path, kind, words
+):
+    folder = bad_masks(kind)
+    out = tmp_path / "seg.npz"
+    line = one_error_line(
+        invoke("train-seg", "--video", clip / "video.mp4", "--masks", folder, "--out", out)
+    )
+    assert words in line and str(folder) in line
+    assert not out.exists()
+
+
+def test_too_few_successive_masks_within_frames(clip, user_masks, tmp_path):
+    out = tmp_path / "seg.npz"
+    line = one_error_line(
+        invoke(
+            "train-seg", "--video", clip / "video.mp4", "--masks", user_masks, "--out", out,
+            "--frames", "10:20",
+        )
+    )  # fmt: skip
+    assert "successive" in line and "10:20" in line and not out.exists()
+
+
+@pytest.mark.parametrize("command", ["train-seg", "segment"])
+def test_frames_outside_the_video(clip, user_masks, model, tmp_path, command):
+    out = tmp_path / "out"
+    source = ["--masks", user_masks] if command == "train-seg" else ["--model", model]
+    video = clip / "video.mp4"
+    args = [command, "--video", video, *source, "--out", out, "--frames", "5:500"]
+    line = one_error_line(invoke(*args))
+    assert "outside the video" in line and str(video) in line
+    assert not out.exists()
+
+
+def _model_with(model: Path, tmp_path: Path, **changes) -> Path:
+    with np.load(model, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays.update({k: np.array(v) for k, v in changes.items()})
+    path = tmp_path / "changed.npz"
+    np.savez(path, **arrays)
+    return path
+
+
+@pytest.mark.parametrize(
+    "changes, words",
+    [
+        ({"format": "mirrorfit.rvm"}, "not a segmentation model"),
+        ({"format_version": 99}, "newer"),
+    ],
+)
+def test_wrong_or_newer_model_is_one_error(clip, model, tmp_path, changes, words):
+    bad = _model_with(model, tmp_path, **changes)
+    out = tmp_path / "pred"
+    line = one_error_line(
+        invoke("segment", "--video", clip / "video.mp4", "--model", bad, "--out", out)
+    )
+    assert words in line and str(bad) in line and not out.exists()
+
+
+def test_frame_size_mismatch_is_one_error(model, tmp_path):
+    video = tmp_path / "small.mp4"
+    with VideoWriter(video, 25, (160, 120)) as writer:
+        for _ in range(4):
+            writer.write(np.full((120, 160, 3), 90, np.uint8))
+    out = tmp_path / "pred"
+    line = one_error_line(invoke("segment", "--video", video, "--model", model, "--out", out))
+    assert "160x120" in line and "320x240" in line and str(video) in line
+    assert not out.exists()
+
+
+def test_config_file_matches_the_defaults():
+    data = tomllib.loads((ROOT / "configs" / "segmentation.toml").read_text())
+    assert from_dict(TablesConfig, data["train_seg"]) == TablesConfig()
+    assert from_dict(SegmentConfig, data["segment"]) == SegmentConfig()
+    assert set(data["train_seg"]) == {f.name for f in dataclasses.fields(TablesConfig)}
+    assert set(data["segment"]) == {f.name for f in dataclasses.fields(SegmentConfig)}
+
+
+def test_config_is_stored_in_the_model_and_read_back(clip, user_masks, tmp_path):
+    cfg = tmp_path / "mine.toml"
+    cfg.write_text("[train_seg]\nhue_bins = 16\nscales = [1, 4]\n")
+    out = tmp_path / "seg.npz"
+    result = invoke(
+        "train-seg", "--video", clip / "video.mp4", "--masks", user_masks, "--out", out,
+        "--config", cfg, "--quiet",
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    loaded = load_model(out)
+    assert loaded.config.hue_bins == 16 and sorted(loaded.tables) == [1, 4]
+    with np.load(out, allow_pickle=False) as data:
+        assert json.loads(str(data["config"]))["hue_bins"] == 16
+        assert str(data["format"]) == "mirrorfit.segmentation"
+    # A coarse factor the model has no tables for is a clear error.
+    seg_cfg = tmp_path / "seg.toml"
+    seg_cfg.write_text("[segment]\ncoarse_factor = 8\n")
+    pred = tmp_path / "pred"
+    line = one_error_line(
+        invoke(
+            "segment", "--video", clip / "video.mp4", "--model", out, "--out", pred,
+            "--config", seg_cfg,
+        )
+    )  # fmt: skip
+    assert "1/8" in line and not pred.exists()
+
+
+def test_video_frames_stream(clip):
+    # The fixture's video is what the tests above read: it decodes to 320x240 RGB.
+    frame = next(iter(read_frames(clip / "video.mp4")))
+    assert frame.shape == (240, 320, 3)
