@@ -1,5 +1,7 @@
 """`mirrorfit segment --video V --model seg.npz --out MASKDIR [--frames A:B]`."""
 
+import json
+
 import click
 
 from cli.common import ProgressBar, common_options, reports_errors
@@ -15,9 +17,12 @@ from mirrorfit.segment.config import SegmentConfig
 @click.option("--model", "model", required=True, type=click.Path(dir_okay=False), help="seg.npz.")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Mask folder.")
 @click.option("--frames", default=None, help="Segment only frames A:B (B excluded).")
+@click.option(
+    "--timings", is_flag=True, help="Also print the milliseconds per frame of each part (JSON)."
+)
 @common_options
 @reports_errors
-def command(video, model, out, frames, seed, config_path, quiet, debug):
+def command(video, model, out, frames, timings, seed, config_path, quiet, debug):
     config = load_config(SegmentConfig, config_path, None, "segment")
     from mirrorfit.stages import segment as stage
 
@@ -27,4 +32,10 @@ def command(video, model, out, frames, seed, config_path, quiet, debug):
         click.echo(
             f"wrote {report.frames} masks to {out} ({report.frames_per_second:.1f} frames/s)",
             err=True,
+        )
+    if timings:
+        parts = {k: round(1000 * v, 2) for k, v in report.parts.items() if "nodes" not in k}
+        parts["nodes"] = {k: round(v) for k, v in report.parts.items() if "nodes" in k}
+        click.echo(
+            json.dumps({"frames_per_second": report.frames_per_second, "ms": parts}), err=True
         )

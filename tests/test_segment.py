@@ -97,7 +97,12 @@ def test_an_unfitted_model_refuses():
 
 def test_segments_the_clip_with_high_iou(clip, model, tmp_path):
     out = tmp_path / "pred"
-    result = invoke("segment", "--video", clip / "video.mp4", "--model", model, "--out", out)
+    small = tmp_path / "small.toml"  # 1/8 of 320x240 is too coarse a start
+    small.write_text("[segment]\nscales = [4, 1]\nband_px = [4]\n")
+    result = invoke(
+        "segment", "--video", clip / "video.mp4", "--model", model, "--out", out,
+        "--config", small,
+    )  # fmt: skip
     assert result.exit_code == 0, result.output
     names = sorted(p.name for p in out.glob("*.png"))
     n = len(list((clip / "masks").glob("*.png")))
@@ -250,7 +255,7 @@ def test_config_is_stored_in_the_model_and_read_back(clip, user_masks, tmp_path)
         assert str(data["format"]) == "mirrorfit.segmentation"
     # A coarse factor the model has no tables for is a clear error.
     seg_cfg = tmp_path / "seg.toml"
-    seg_cfg.write_text("[segment]\ncoarse_factor = 8\n")
+    seg_cfg.write_text("[segment]\nscales = [8, 2, 1]\nband_px = [3, 2]\n")
     pred = tmp_path / "pred"
     line = one_error_line(
         invoke(

@@ -59,10 +59,12 @@ class SegmentConfig:
     use_n: bool = True
     use_g: bool = True
     use_m: bool = True
-    use_t: bool = True
+    use_t: bool = False  # off by default: it lowered IoU on the train-split clips (ablations)
     use_prior: bool = True  # -log p(label) where T cannot act (first frames, or T off)
-    coarse_factor: int = 4  # solve at 1/coarse_factor first (1: one full-resolution solve)
-    band_px: int = 3  # refine this many full-resolution pixels beyond the coarse cell boundary
+    # Solve every pixel at 1/scales[0], then only a band around the boundary at each finer
+    # scale; the last must be 1 (full resolution). [1]: one full-resolution solve.
+    scales: tuple[int, ...] = (8, 2, 1)
+    band_px: tuple[int, ...] = (4, 2)  # band radius at scales[1:], in that scale's pixels
     connectivity: int = 4  # 4 or 8 neighbours in the graph
     largest_component: bool = True  # keep only the largest foreground component
     fill_holes_max_area: float = 0.0005  # fill background holes up to this share of the image
@@ -73,10 +75,16 @@ class SegmentConfig:
         for term in TERMS:
             if getattr(self, f"sigma_{term.lower()}") < 0:
                 raise ConfigError(f"segment.sigma_{term.lower()} must not be negative")
-        if self.coarse_factor not in (1, 2, 4, 8, 16):
-            raise ConfigError("segment.coarse_factor must be 1, 2, 4, 8 or 16")
-        if not 0 <= self.band_px <= 64:
-            raise ConfigError("segment.band_px must be within 0..64")
+        s = self.scales
+        if not s or s[-1] != 1 or any(a <= b or a % b for a, b in zip(s, s[1:], strict=False)):
+            raise ConfigError(
+                f"segment.scales must fall to 1, each dividing the one before, got {list(s)}"
+            )
+        if len(self.band_px) != len(s) - 1 or any(not 1 <= r <= 64 for r in self.band_px):
+            raise ConfigError(
+                f"segment.band_px needs one radius (1..64) per scale after the first, "
+                f"got {list(self.band_px)} for scales {list(s)}"
+            )
         if self.connectivity not in (4, 8):
             raise ConfigError("segment.connectivity must be 4 or 8")
         if not 0 <= self.fill_holes_max_area <= 1:

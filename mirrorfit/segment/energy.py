@@ -108,28 +108,28 @@ def solve(
     fixed_flat = fixed.ravel()
     cost = cost.astype(np.float64)
     edges_i, edges_j, edges_w = [], [], []
-    use_n = lt.use["N"]
-    for dy, dx in DIRECTIONS[: 2 if connectivity == 4 else 4]:
-        if not use_n:
-            break
+    # Unary contributions of the pairwise terms, summed by one bincount at the end.
+    to_node, amount = [], []
+    for dy, dx in DIRECTIONS[: 2 if connectivity == 4 else 4] if lt.use["N"] else ():
         scale = 1.0 if dy == 0 or dx == 0 else 1.0 / np.sqrt(2.0)
         # Node p and its neighbour q = p + (dy, dx).
         ok = (ys + dy < h) & (xs + dx >= 0) & (xs + dx < w)
         p = pix[ok]
         q = p + dy * w + dx
         diff = feats.q.difference(hue[p], sat[p], gray[p], hue[q], sat[q], gray[q])
-        jq = index[q]
+        ip, jq = index[p], index[q]
         both = jq >= 0
-        ip = index[p]
+        alone = ~both
+        d_both = diff[both]
         edges_i.append(ip[both])
         edges_j.append(jq[both])
-        edges_w.append(scale * lt.edge[diff[both]])
-        cost += scale * np.bincount(ip[both], lt.edge_p[diff[both]], minlength=n)
-        cost += scale * np.bincount(jq[both], lt.edge_q[diff[both]], minlength=n)
-        alone = ~both
-        cost += scale * np.bincount(
-            ip[alone], lt.fixed_q[fixed_flat[q[alone]], diff[alone]], minlength=n
-        )
+        edges_w.append(scale * lt.edge[d_both])
+        to_node += [ip[both], jq[both], ip[alone]]
+        amount += [
+            scale * lt.edge_p[d_both],
+            scale * lt.edge_q[d_both],
+            scale * lt.fixed_q[fixed_flat[q[alone]], diff[alone]],
+        ]
         # Node q whose neighbour p = q - (dy, dx) is fixed.
         ok = (ys - dy >= 0) & (xs - dx >= 0) & (xs - dx < w)
         q = pix[ok]
@@ -137,8 +137,11 @@ def solve(
         lone = index[p] < 0
         q, p = q[lone], p[lone]
         diff = feats.q.difference(hue[p], sat[p], gray[p], hue[q], sat[q], gray[q])
-        cost += scale * np.bincount(index[q], lt.fixed_p[fixed_flat[p], diff], minlength=n)
-    t0 = time.thread_time()
+        to_node.append(index[q])
+        amount.append(scale * lt.fixed_p[fixed_flat[p], diff])
+    if to_node:
+        cost += np.bincount(np.concatenate(to_node), np.concatenate(amount), minlength=n)
+    t0 = time.perf_counter()
     graph = maxflow.Graph[float](n, sum(len(e) for e in edges_i))
     graph.add_nodes(n)  # ids 0..n-1
     ids = np.arange(n)
@@ -149,12 +152,12 @@ def solve(
             graph.add_edges(i, np.concatenate(edges_j), weights, np.zeros_like(weights))
     # A person pixel ends on the sink side and pays the source capacity.
     graph.add_grid_tedges(ids, np.maximum(cost, 0), np.maximum(-cost, 0))
-    t1 = time.thread_time()
+    t1 = time.perf_counter()
     graph.maxflow()
     person = graph.get_grid_segments(ids)
     labels.ravel()[pix] = person
     if seconds is not None:
-        t2 = time.thread_time()
+        t2 = time.perf_counter()
         seconds["graph"] = seconds.get("graph", 0.0) + t1 - t0
         seconds["maxflow"] = seconds.get("maxflow", 0.0) + t2 - t1
         seconds["nodes"] = seconds.get("nodes", 0.0) + n

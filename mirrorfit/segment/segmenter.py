@@ -1,10 +1,10 @@
-"""Per-frame segmentation: a coarse graph cut, then a full-resolution cut in a narrow band.
+"""Per-frame segmentation: a coarse graph cut, then cuts in narrow bands at finer scales.
 
-The coarse solve labels every pixel of the frame at 1/coarse_factor with that scale's
-tables; its largest component, scaled up, fixes every full-resolution pixel except a band
-around its boundary, which a second cut relabels with the full-resolution tables. Only the
-band's bounding box is ever looked at in full resolution. History (the two previous masks,
-the previous frame) is the segmenter's own output.
+The first scale labels every pixel of the frame at 1/scales[0] with that scale's tables;
+its largest component, scaled up, fixes every pixel of the next scale except a band around
+its boundary, which a cut at that scale relabels with that scale's tables, and so on down to
+full resolution. Finer scales only ever look at the band's bounding box. History (the two
+previous masks, the previous frame) is the segmenter's own output.
 """
 
 import time
@@ -18,13 +18,27 @@ from mirrorfit.segment.features import FrameFeatures, Quantiser, scaled, scaled_
 from mirrorfit.segment.postprocess import fill_holes, largest_component
 
 
-class _Level:
-    """One scale's tables and the history it needs."""
+class _Past:
+    """One earlier frame: its image and mask, read at any scale inside a box of that scale."""
 
-    def __init__(self, tables: dict, config: SegmentConfig, quantiser: Quantiser, scale: int):
-        self.lt = LevelTables.build(tables, config)
-        self.q = quantiser
-        self.scale = scale
+    def __init__(self, frame: np.ndarray, mask: np.ndarray, gray: dict[int, np.ndarray]):
+        self.frame, self.mask = frame, mask
+        self._gray = gray  # whole-frame gray images this frame already computed, by scale
+
+    @staticmethod
+    def _full_box(scale: int, box) -> tuple[slice, slice]:
+        ys, xs = box
+        return slice(ys.start * scale, ys.stop * scale), slice(xs.start * scale, xs.stop * scale)
+
+    def gray(self, scale: int, box) -> np.ndarray:
+        if scale in self._gray:
+            return self._gray[scale][box]
+        # Area averaging over whole blocks: the box of the scaled frame is the scaled box.
+        crop = np.ascontiguousarray(self.frame[self._full_box(scale, box)])
+        return cv2.cvtColor(scaled(crop, scale), cv2.COLOR_RGB2GRAY)
+
+    def labels(self, scale: int, box) -> np.ndarray:
+        return scaled_labels(np.ascontiguousarray(self.mask[self._full_box(scale, box)]), scale)
 
 
 class Segmenter:
@@ -38,97 +52,101 @@ class Segmenter:
     ):
         config.validate()
         self.config = config
-        quantiser = Quantiser(tables_config)
-        factor = config.coarse_factor
-        if factor not in tables:
-            raise ValueError(f"the model has no tables at scale 1/{factor}")
-        self.fine = _Level(tables[1], config, quantiser, 1)
-        self.coarse = _Level(tables[factor], config, quantiser, factor) if factor > 1 else None
-        self.history: list[tuple[np.ndarray, np.ndarray]] = []  # (frame, mask 0/1), newest last
-        self.seconds = {"coarse": 0.0, "fine": 0.0, "post": 0.0}
-        self.parts = {1: {}, factor: {}}  # per scale: CPU seconds of graph building, maxflow
+        self.quantiser = Quantiser(tables_config)
+        missing = [s for s in config.scales if s not in tables]
+        if missing:
+            raise ValueError(f"the model has no tables at scale 1/{missing[0]}")
+        self.levels = {s: LevelTables.build(tables[s], config) for s in config.scales}
+        self.history: list[_Past] = []  # newest last, at most two
+        self.seconds: dict[str, float] = {}  # wall seconds per part, summed over frames
+        self.parts: dict[int, dict[str, float]] = {s: {} for s in config.scales}
+        self.frames = 0
 
     def reset(self) -> None:
         self.history = []
 
-    def _histories(self, scale: int, box: tuple[slice, slice] | None):
-        """(previous gray, labels t-1, labels t-2) at `scale`, cut to `box` (full scale only)."""
+    def _tick(self, name: str, since: float) -> float:
+        now = time.perf_counter()
+        self.seconds[name] = self.seconds.get(name, 0.0) + now - since
+        return now
+
+    def _solve(self, scale: int, image: np.ndarray, nodes, fixed, box) -> np.ndarray:
+        """Labels of `image` (the frame at `scale`, cut to `box`): a cut over `nodes`."""
+        lt = self.levels[scale]
+        t = time.perf_counter()
+        feats = FrameFeatures(image, self.quantiser)
         past = self.history
-        if not past:
-            return None, None, None
-
-        def cut(a):
-            return a if box is None else a[box]
-
-        prev_frame, prev1 = past[-1]
-        prev_gray = cv2.cvtColor(cut(scaled(prev_frame, scale)), cv2.COLOR_RGB2GRAY)
-        prev1 = cut(scaled_labels(prev1, scale))
-        prev2 = cut(scaled_labels(past[-2][1], scale)) if len(past) > 1 else None
-        return prev_gray, prev1, prev2
-
-    def _level_solve(self, level, feats, nodes, fixed, prev_gray, prev1, prev2):
+        prev_gray = past[-1].gray(scale, box) if past else None
+        prev1 = past[-1].labels(scale, box) if past else None
+        prev2 = past[-2].labels(scale, box) if len(past) > 1 else None
+        motion = feats.motion(prev_gray) if prev_gray is not None and lt.use["M"] else None
+        if box == self._whole.get(scale):
+            self._gray_now[scale] = feats.gray
         pix = np.flatnonzero(nodes)
-        motion = feats.motion(prev_gray) if prev_gray is not None and level.lt.use["M"] else None
-        cost = unary(level.lt, feats, pix, motion, prev1, prev2)
-        return solve(
-            level.lt, feats, nodes, fixed, cost, self.config.connectivity, self.parts[level.scale]
-        )
+        cost = unary(lt, feats, pix, motion, prev1, prev2)
+        t = self._tick(f"features+unary@1/{scale}", t)
+        labels = solve(lt, feats, nodes, fixed, cost, self.config.connectivity, self.parts[scale])
+        self._tick(f"pairwise+cut@1/{scale}", t)
+        return labels
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """The person mask (H, W) uint8, 0/1, of the next frame."""
+        cfg = self.config
         h, w = frame.shape[:2]
-        cfg = self.config
-        t0 = time.thread_time()
-        if self.coarse is None:
-            feats = FrameFeatures(frame, self.fine.q)
-            nodes = np.ones((h, w), bool)
-            fixed = np.zeros((h, w), np.uint8)
-            labels = self._level_solve(self.fine, feats, nodes, fixed, *self._histories(1, None))
-            t1 = t2 = time.thread_time()
-            if cfg.largest_component:
-                labels = largest_component(labels)
-            mask = fill_holes(labels, int(cfg.fill_holes_max_area * h * w))
-        else:
-            f = self.coarse.scale
-            small = scaled(frame, f)
-            feats = FrameFeatures(small, self.coarse.q)
-            nodes = np.ones(small.shape[:2], bool)
-            fixed = np.zeros(small.shape[:2], np.uint8)
-            coarse = self._level_solve(self.coarse, feats, nodes, fixed, *self._histories(f, None))
-            if cfg.largest_component:
-                coarse = largest_component(coarse)
-            t1 = time.thread_time()
-            mask = np.zeros((h, w), np.uint8)
-            if coarse.any():
-                mask = self._refine(frame, coarse, mask)
-            t2 = time.thread_time()
-        self.seconds["coarse"] += t1 - t0
-        self.seconds["fine"] += t2 - t1
-        self.history = [*self.history[-1:], (frame, mask)]
-        self.seconds["post"] += time.thread_time() - t2
-        return mask
-
-    def _refine(self, frame: np.ndarray, coarse: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        cfg = self.config
-        f = self.coarse.scale
-        h, w = mask.shape
-        r = cfg.band_px
-        ys, xs = np.nonzero(coarse)
-        pad = r + 2
-        y0, y1 = max(0, ys.min() * f - pad), min(h, (ys.max() + 1) * f + pad)
-        x0, x1 = max(0, xs.min() * f - pad), min(w, (xs.max() + 1) * f + pad)
-        box = (slice(y0, y1), slice(x0, x1))
-        # The coarse labels at full resolution, inside the box.
-        up = np.repeat(np.repeat(coarse, f, axis=0), f, axis=1)
-        big = np.zeros((h, w), np.uint8)
-        big[: up.shape[0], : up.shape[1]] = up[:h, :w]
-        fixed = np.ascontiguousarray(big[box])
-        kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
-        nodes = cv2.dilate(fixed, kernel) != cv2.erode(fixed, kernel)
-        feats = FrameFeatures(np.ascontiguousarray(frame[box]), self.fine.q)
-        labels = self._level_solve(self.fine, feats, nodes, fixed, *self._histories(1, box))
+        t = time.perf_counter()
+        first = cfg.scales[0]
+        image = scaled(frame, first)
+        everything = (slice(0, image.shape[0]), slice(0, image.shape[1]))
+        self._whole = {first: everything}
+        self._gray_now: dict[int, np.ndarray] = {}
+        labels = self._solve(
+            first,
+            image,
+            np.ones(image.shape[:2], bool),
+            np.zeros(image.shape[:2], np.uint8),
+            everything,
+        )
+        t = time.perf_counter()
         if cfg.largest_component:
             labels = largest_component(labels)
-        labels = fill_holes(labels, int(cfg.fill_holes_max_area * h * w))
-        mask[box] = labels
+        box = everything
+        for level, scale in enumerate(cfg.scales[1:]):
+            t = self._tick("post", t)
+            if not labels.any():
+                break
+            labels, box = self._refine(frame, labels, cfg.scales[level], scale, cfg.band_px[level])
+            t = time.perf_counter()
+        if cfg.largest_component and len(cfg.scales) > 1 and labels.any():
+            labels[box] = largest_component(np.ascontiguousarray(labels[box]))
+        mask = labels if labels.shape == (h, w) else np.zeros((h, w), np.uint8)
+        if cfg.fill_holes_max_area > 0 and mask.any():
+            mask[box] = fill_holes(
+                np.ascontiguousarray(mask[box]), int(cfg.fill_holes_max_area * h * w)
+            )
+        self.history = [*self.history[-1:], _Past(frame, mask, self._gray_now)]
+        self._tick("post", t)
+        self.frames += 1
         return mask
+
+    def _refine(self, frame, coarse: np.ndarray, coarse_scale: int, scale: int, radius: int):
+        """Labels at `scale` from the labels at `coarse_scale`: a cut in a band of `radius`."""
+        t = time.perf_counter()
+        k = coarse_scale // scale
+        h, w = frame.shape[0] // scale, frame.shape[1] // scale
+        bx, by, bw, bh = cv2.boundingRect(coarse)
+        pad = radius + 2
+        y0, y1 = max(0, by * k - pad), min(h, (by + bh) * k + pad)
+        x0, x1 = max(0, bx * k - pad), min(w, (bx + bw) * k + pad)
+        box = (slice(y0, y1), slice(x0, x1))
+        # The coarse labels of the box, scaled up: coarse pixel (y // k, x // k).
+        rows = np.minimum(np.arange(y0, y1) // k, coarse.shape[0] - 1)
+        cols = np.minimum(np.arange(x0, x1) // k, coarse.shape[1] - 1)
+        fixed = np.ascontiguousarray(coarse[np.ix_(rows, cols)])
+        kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * radius + 1, 2 * radius + 1))
+        nodes = cv2.dilate(fixed, kernel) != cv2.erode(fixed, kernel)
+        crop = np.ascontiguousarray(frame[y0 * scale : y1 * scale, x0 * scale : x1 * scale])
+        image = scaled(crop, scale)
+        t = self._tick(f"band@1/{scale}", t)
+        labels = np.zeros((h, w), np.uint8)
+        labels[box] = self._solve(scale, image, nodes, fixed, box)
+        return labels, box

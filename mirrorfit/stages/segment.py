@@ -121,10 +121,11 @@ def run(
     config.validate()
     video, model_path = Path(video), Path(model_path)
     model = load_model(model_path)
-    if config.coarse_factor not in model.tables:
+    missing = [s for s in config.scales if s not in model.tables]
+    if missing:
         raise InputError(
             model_path,
-            f"the model has no tables at scale 1/{config.coarse_factor} "
+            f"the model has no tables at scale 1/{missing[0]} "
             f"(it has {', '.join(f'1/{s}' for s in sorted(model.tables))})",
         )
     n_video = video_frame_count(video)
@@ -145,12 +146,22 @@ def run(
     with atomic_dir(out) as tmp, ThreadPoolExecutor(config.writer_threads) as writers:
         pending = []
         decoder.start()
+        wait = write_wait = 0.0
         try:
-            for index, frame in decoder:
+            frames_in = iter(decoder)
+            while True:
+                t = time.perf_counter()
+                item = next(frames_in, None)
+                wait += time.perf_counter() - t
+                if item is None:
+                    break
+                index, frame = item
                 mask = segmenter(frame)
                 pending.append(writers.submit(write_mask, tmp, index, mask * 255))
                 if len(pending) > 2 * config.writer_threads:
+                    t = time.perf_counter()
                     pending.pop(0).result()
+                    write_wait += time.perf_counter() - t
                 done += 1
                 progress(done, stop - start, "segment")
             for job in pending:
@@ -167,4 +178,6 @@ def run(
     for scale, named in segmenter.parts.items():
         for k, v in named.items():
             parts[f"{k}@1/{scale}"] = v / max(done, 1)
+    parts["decode_wait"] = wait / max(done, 1)
+    parts["write_wait"] = write_wait / max(done, 1)
     return SegmentReport(Path(out), done, seconds, done / seconds if seconds > 0 else 0.0, parts)

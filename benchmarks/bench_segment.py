@@ -1,0 +1,315 @@
+"""Benchmark `train-seg` + `segment` on synth clips of `report` motions, against OpenCV.
+
+    /work/main/.venv/bin/python benchmarks/bench_segment.py [--cache DIR] [--frames 120]
+        [--size 1440x1080] [--parts take,paper,room,ablation,speed,memory]
+
+Renders (once, cached in DIR) clips with `synth` (dynamic background) from two motions of the
+`report` split in ../shared/mocap/splits.toml and reports, as a user runs the commands:
+  take      train on frames 0:20 of clip A, segment clip B (another motion, same --seed: the
+            same room, suit and moving objects);
+  paper     train on frames 0:20 of clip A, segment all of clip A (the paper's protocol);
+  room      the model of room 1 on clip B rendered with another --seed (another room);
+  ablation  `take` with each of the five terms off, without post-processing, and the
+            coarse-to-fine bands against one full-resolution solve on the first frames;
+  speed     frames/s of the whole `segment` command (decode, solve, PNG writing) and its
+            CPU seconds per frame, with the per-part milliseconds it reports (--timings);
+  memory    peak memory of `segment` over 300 and 3000 frames of a looped video.
+Each figure: mean and worst IoU, the share of misclassified pixels (mean and worst frame),
+and OpenCV's MOG2 and KNN background subtractors on the same clip as references (raw, and
+with the same largest-component clean-up). The machine may be shared: fps are as measured.
+"""
+
+import argparse
+import json
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from bench_synth import run_measured  # noqa: E402
+
+from mirrorfit.io.video import VideoWriter, read_frames  # noqa: E402
+
+MOCAP = ROOT.parent / "shared" / "mocap" / "bandai-namco-1"
+SPLITS = ROOT.parent / "shared" / "mocap" / "splits.toml"
+MOTION_A = "dataset-1_bow_happy_001.bvh"  # report split
+MOTION_B = "dataset-1_guide_proud_001.bvh"  # report split
+ROOM_1, ROOM_2 = 11, 12  # seeds not used while tuning (tuning used 1 and 2, train motions)
+MIRRORFIT = [sys.executable, "-c", "import sys; sys.argv[0] = 'mirrorfit'; "
+             "from cli.main import main; main()"]  # fmt: skip
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def mirrorfit(*args, measure: bool = False):
+    cmd = [*MIRRORFIT, *map(str, args)]
+    if measure:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        wall, peak, status, err = run_measured_env(cmd)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        if status != 0:
+            sys.exit(f"failed: {' '.join(cmd)}\n{err}")
+        return wall, peak, cpu, err
+    result = subprocess.run(cmd, env=ENV, cwd=ROOT, capture_output=True, text=True)
+    if result.returncode != 0:
+        sys.exit(f"failed: {' '.join(cmd)}\n{result.stderr}")
+    return result.stderr
+
+
+def run_measured_env(cmd):
+    old = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = str(ROOT)
+    try:
+        return run_measured(cmd)
+    finally:
+        if old is None:
+            os.environ.pop("PYTHONPATH", None)
+        else:
+            os.environ["PYTHONPATH"] = old
+
+
+def render(cache: Path, motion: str, seed: int, size: str, frames: int) -> Path:
+    out = cache / f"{Path(motion).stem}_s{seed}_{size}_{frames}"
+    if not (out / "meta.json").exists():
+        mirrorfit("synth", "--motion", MOCAP / motion, "--out", out, "--size", size,
+                  "--seed", seed, "--frames", f"0:{frames}", "--quiet")  # fmt: skip
+    return out
+
+
+def train(cache: Path, clip: Path, tag: str = "") -> Path:
+    model = cache / f"model_{clip.name}{tag}.npz"
+    if not model.exists():
+        masks = cache / f"drawn_{clip.name}"
+        masks.mkdir(exist_ok=True)
+        for i in range(20):  # what a user draws: 20 successive masks
+            shutil.copy(clip / "masks" / f"{i:06d}.png", masks)
+        mirrorfit("train-seg", "--video", clip / "video.mp4", "--masks", masks, "--out", model,
+                  "--quiet")  # fmt: skip
+    return model
+
+
+def scores(pred_masks, clip: Path, start: int = 0) -> dict:
+    ious, wrong = [], []
+    for i, pred in enumerate(pred_masks, start):
+        truth = cv2.imread(str(clip / "masks" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
+        union = (pred | truth).sum()
+        ious.append((pred & truth).sum() / union if union else 1.0)
+        wrong.append((pred ^ truth).mean())
+    ious, wrong = np.array(ious), np.array(wrong)
+    return {
+        "frames": len(ious),
+        "mean_iou": round(float(ious.mean()), 4),
+        "worst_iou": round(float(ious.min()), 4),
+        "worst_frame": int(start + ious.argmin()),
+        "frames_below_0.90": int((ious < 0.9).sum()),
+        "misclassified_pct": round(100 * float(wrong.mean()), 3),
+        "worst_misclassified_pct": round(100 * float(wrong.max()), 3),
+    }
+
+
+def read_pred(folder: Path, start: int, stop: int):
+    for i in range(start, stop):
+        yield cv2.imread(str(folder / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE) > 127
+
+
+def n_frames(clip: Path) -> int:
+    return json.loads((clip / "meta.json").read_text())["n_frames"]
+
+
+def segment(cache, clip, model, config: dict | None = None, frames: str | None = None, tag=""):
+    out = cache / "pred" / f"{clip.name}_{model.stem}{tag}"
+    shutil.rmtree(out, ignore_errors=True)
+    args = ["segment", "--video", clip / "video.mp4", "--model", model, "--out", out, "--quiet"]
+    if config:
+        cfg = cache / "pred" / f"{clip.name}{tag}.toml"
+        cfg.write_text(
+            "[segment]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in config.items())
+        )
+        args += ["--config", cfg]
+    if frames:
+        args += ["--frames", frames]
+    mirrorfit(*args)
+    start, stop = (int(v) for v in frames.split(":")) if frames else (0, n_frames(clip))
+    return scores(read_pred(out, start, stop), clip, start)
+
+
+def largest(mask: np.ndarray) -> np.ndarray:
+    count, comp, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if count <= 1:
+        return mask
+    return comp == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+
+
+def opencv_reference(clip: Path, kind: str, clean: bool) -> dict:
+    """MOG2 / KNN with OpenCV's defaults over the clip from its first frame (shadows = 0)."""
+    sub = (
+        cv2.createBackgroundSubtractorMOG2()
+        if kind == "MOG2"
+        else cv2.createBackgroundSubtractorKNN()
+    )
+
+    def masks():
+        for frame in read_frames(clip / "video.mp4"):
+            fg = sub.apply(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)) == 255
+            yield largest(fg) if clean else fg
+
+    return scores(masks(), clip)
+
+
+def row(name: str, s: dict) -> str:
+    return (f"| {name} | {s['frames']} | {s['mean_iou']:.4f} | {s['worst_iou']:.4f} | "
+            f"{s['frames_below_0.90']} | {s['misclassified_pct']:.3f} | "
+            f"{s['worst_misclassified_pct']:.3f} |")  # fmt: skip
+
+
+HEADER = ("| run | frames | mean IoU | worst IoU | frames < 0.90 | misclassified % | "
+          "worst misclassified % |\n|---|---|---|---|---|---|---|")  # fmt: skip
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cache", type=Path, default=Path("/work/data/seg/bench"))
+    parser.add_argument("--frames", type=int, default=120, help="frames per rendered clip")
+    parser.add_argument("--size", default="1440x1080")
+    parser.add_argument("--parts", default="take,paper,room,ablation,speed,memory")
+    parser.add_argument("--json", type=Path, default=None, help="also write the results here")
+    args = parser.parse_args()
+    parts = set(args.parts.split(","))
+    report = set(tomllib.loads(SPLITS.read_text())["report"])
+    assert MOTION_A in report and MOTION_B in report
+    cache = args.cache
+    (cache / "pred").mkdir(parents=True, exist_ok=True)
+    results: dict = {}
+    clip_a = render(cache, MOTION_A, ROOM_1, args.size, args.frames)
+    clip_b = render(cache, MOTION_B, ROOM_1, args.size, args.frames)
+    model = train(cache, clip_a)
+    print(f"clips: A = {clip_a.name}, B = {clip_b.name}; model from frames 0:20 of A\n")
+    if "take" in parts:
+        print("## Another take in the same room (train A 0:20, segment B)\n" + HEADER)
+        s = results["take"] = segment(cache, clip_b, model)
+        print(row("mirrorfit segment", s))
+        for kind in ("MOG2", "KNN"):
+            for clean in (False, True):
+                name = f"{kind}{' + largest component' if clean else ''}"
+                results[f"take_{name}"] = r = opencv_reference(clip_b, kind, clean)
+                print(row(name, r))
+        print()
+    if "paper" in parts:
+        print("## The paper's protocol (train A 0:20, segment all of A)\n" + HEADER)
+        results["paper"] = s = segment(cache, clip_a, model)
+        print(row("mirrorfit segment", s))
+        results["paper_after_training_frames"] = s = segment(
+            cache, clip_a, model, frames=f"20:{n_frames(clip_a)}", tag="_after20"
+        )
+        print(row("the same, frames 20: only", s) + "\n")
+    if "room" in parts:
+        clip_c = render(cache, MOTION_B, ROOM_2, args.size, args.frames)
+        print(f"## Another room (model of room {ROOM_1} on B rendered with seed {ROOM_2})\n"
+              + HEADER)  # fmt: skip
+        results["room"] = s = segment(cache, clip_c, model)
+        print(row("mirrorfit segment, model of room 1", s))
+        model_c = train(cache, clip_c)
+        results["room_own_model"] = s = segment(cache, clip_c, model_c, tag="_own")
+        print(row("for comparison: trained on 0:20 of this clip", s))
+        for kind in ("MOG2", "KNN"):
+            results[f"room_{kind}"] = r = opencv_reference(clip_c, kind, True)
+            print(row(f"{kind} + largest component", r))
+        print()
+    if "ablation" in parts:
+        print("## Ablations (another take: train A 0:20, segment B)\n" + HEADER)
+        variants = {"all terms (default)": {}}
+        for term in "CNGMT":
+            variants[f"without {term}"] = {f"use_{term.lower()}": False}
+        variants["without post-processing"] = {"largest_component": False,
+                                               "fill_holes_max_area": 0.0}  # fmt: skip
+        variants["without the prior"] = {"use_prior": False}
+        variants["8-connected graph"] = {"connectivity": 8}
+        for name, cfg in variants.items():
+            results[f"ablation {name}"] = s = segment(cache, clip_b, model, cfg, tag="_abl")
+            print(row(name, s))
+        few = "0:8"
+        for name, cfg in {
+            "bands 1/8 -> 1/2 -> 1/1 (default)": {},
+            "bands 1/4 -> 1/1": {"scales": [4, 1], "band_px": [5]},
+            "one full-resolution solve": {"scales": [1], "band_px": []},
+        }.items():
+            t = time.perf_counter()
+            s = segment(cache, clip_b, model, cfg, frames=few, tag="_solve")
+            s["seconds"] = round(time.perf_counter() - t, 1)
+            results[f"solve {name}"] = s
+            print(row(f"{name}, frames {few} ({s['seconds']} s)", s))
+        print()
+    if "speed" in parts:
+        print("## Speed: the whole `segment` command on B")
+        out = cache / "pred" / "speed"
+        shutil.rmtree(out, ignore_errors=True)
+        wall, peak, cpu, err = mirrorfit(
+            "segment", "--video", clip_b / "video.mp4", "--model", model, "--out", out,
+            "--quiet", "--timings", measure=True,
+        )  # fmt: skip
+        frames = n_frames(clip_b)
+        timings = json.loads(err.strip().splitlines()[-1])
+        results["speed"] = {
+            "frames": frames, "wall_s": round(wall, 2), "frames_per_s": round(frames / wall, 2),
+            "cpu_s_per_frame": round(cpu / frames, 4), "peak_mb": round(peak),
+            "solver_frames_per_s": round(timings["frames_per_second"], 2),
+            "ms_per_frame": timings["ms"],
+        }  # fmt: skip
+        load = os.getloadavg()
+        print(f"{frames} frames {args.size}: {wall:.1f} s wall = {frames / wall:.2f} frames/s "
+              f"(start-up included; {timings['frames_per_second']:.2f} frames/s after it), "
+              f"{1000 * cpu / frames:.1f} ms CPU per frame (all threads + ffmpeg), peak "
+              f"{peak:.0f} MB; load average {load[0]:.1f} on {os.cpu_count()} cores")  # fmt: skip
+        print("ms per frame by part:", json.dumps(timings["ms"]) + "\n")
+        results["speed"]["load_average"] = load[0]
+    if "memory" in parts:
+        print("## Memory: peak RSS of `segment` over 300 and 3000 frames (looped video)")
+        small = cache / "loop_480x360"
+        small.mkdir(exist_ok=True)
+        looped = small / "loop3000.mp4"
+        if not looped.exists():
+            frames = [cv2.resize(f, (480, 360), interpolation=cv2.INTER_AREA)
+                      for f in read_frames(clip_b / "video.mp4")]  # fmt: skip
+            with VideoWriter(looped, 25, (480, 360)) as writer:
+                for i in range(3000):
+                    k = i % (2 * len(frames) - 2)  # forwards then backwards: no jump
+                    writer.write(frames[k if k < len(frames) else 2 * len(frames) - 2 - k])
+            masks = small / "masks"
+            masks.mkdir(exist_ok=True)
+            for i in range(20):
+                m = cv2.imread(str(clip_b / "masks" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
+                m = cv2.resize(m, (480, 360), interpolation=cv2.INTER_AREA)
+                cv2.imwrite(str(masks / f"{i:06d}.png"), np.where(m > 127, 255, 0).astype(np.uint8))
+        small_model = small / "seg.npz"
+        if not small_model.exists():
+            mirrorfit("train-seg", "--video", looped, "--masks", small / "masks", "--frames",
+                      "0:20", "--out", small_model, "--quiet")  # fmt: skip
+        for count in (300, 3000):
+            out = small / f"pred{count}"
+            shutil.rmtree(out, ignore_errors=True)
+            wall, peak, cpu, _ = mirrorfit(
+                "segment", "--video", looped, "--model", small_model, "--out", out,
+                "--frames", f"0:{count}", "--quiet", measure=True,
+            )  # fmt: skip
+            results[f"memory_{count}"] = {"peak_mb": round(peak, 1), "wall_s": round(wall, 1)}
+            print(f"{count} frames 480x360: peak {peak:.0f} MB (python + ffmpeg), {wall:.1f} s")
+            shutil.rmtree(out, ignore_errors=True)
+        print()
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
