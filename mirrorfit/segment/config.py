@@ -17,6 +17,9 @@ TERMS = ("C", "N", "G", "M", "T")
 class TablesConfig:
     hue_bins: int = 32  # colour table C: hue bins (hue is circular)
     saturation_bins: int = 32  # colour table C: saturation bins
+    # C also bins the HSV value (1: hue x saturation only, as the paper): it tells a dark
+    # purple shelf from the suit's bright purple squares.
+    value_bins: int = 8
     gradient_bins: int = 16  # G: bins of |horizontal| and |vertical| gradient; M: of magnitude
     change_bins: int = 8  # M: bins of the temporal intensity change |I_t - I_t-1|
     difference_bins: int = 12  # N: bins of the hue and of the saturation difference
@@ -31,6 +34,8 @@ class TablesConfig:
     fine_band_px: int = 8
 
     def validate(self) -> None:
+        if not 1 <= self.value_bins <= 64:
+            raise ConfigError("train_seg.value_bins must be within 1..64")
         for name in ("hue_bins", "saturation_bins", "gradient_bins", "change_bins"):
             if not 2 <= getattr(self, name) <= 256:
                 raise ConfigError(f"train_seg.{name} must be within 2..256")
@@ -51,9 +56,9 @@ class TablesConfig:
 @dataclass
 class SegmentConfig:
     sigma_c: float = 1.0  # weight of colour C (hue x saturation)
-    sigma_n: float = 1.0  # weight of the neighbourhood term N (pairwise)
+    sigma_n: float = 1.5  # weight of the neighbourhood term N (pairwise)
     sigma_g: float = 1.0  # weight of gradient G
-    sigma_m: float = 1.0  # weight of motion M (needs the previous frame's labels)
+    sigma_m: float = 0.5  # weight of motion M (needs the previous frame's labels)
     sigma_t: float = 1.0  # weight of temporal T (needs the two previous frames' labels)
     use_c: bool = True  # switches for ablations
     use_n: bool = True

@@ -32,6 +32,7 @@ class Quantiser:
         lin = np.arange(256)
         object.__setattr__(self, "hue_lut", (lin * c.hue_bins // 256).astype(np.uint8))
         object.__setattr__(self, "sat_lut", (lin * c.saturation_bins // 256).astype(np.uint8))
+        object.__setattr__(self, "value_lut", (lin * c.value_bins // 256).astype(np.uint8))
         # Sobel 3x3 gradients reach 4 * 255; they are scaled by 1/4 into 0..255 first.
         object.__setattr__(self, "grad_lut", _sqrt_bins(c.gradient_bins, 160).astype(np.uint8))
         object.__setattr__(self, "change_lut", _sqrt_bins(c.change_bins, 96).astype(np.uint8))
@@ -48,7 +49,7 @@ class Quantiser:
 
     @property
     def n_colour(self) -> int:
-        return self.config.hue_bins * self.config.saturation_bins
+        return self.config.hue_bins * self.config.saturation_bins * self.config.value_bins
 
     @property
     def n_gradient(self) -> int:
@@ -87,6 +88,9 @@ class FrameFeatures:
         hue_bin = cv2.LUT(self.hue, quantiser.hue_lut)
         sat_bin = cv2.LUT(self.sat, quantiser.sat_lut)
         self.colour = hue_bin.astype(np.int32) * c.saturation_bins + sat_bin
+        if c.value_bins > 1:
+            value_bin = cv2.LUT(np.ascontiguousarray(hsv[..., 2]), quantiser.value_lut)
+            self.colour = self.colour * c.value_bins + value_bin
         gx = cv2.convertScaleAbs(cv2.Sobel(self.gray, cv2.CV_16S, 1, 0, ksize=3), alpha=0.25)
         gy = cv2.convertScaleAbs(cv2.Sobel(self.gray, cv2.CV_16S, 0, 1, ksize=3), alpha=0.25)
         gx_bin = cv2.LUT(gx, quantiser.grad_lut)

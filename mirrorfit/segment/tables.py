@@ -94,7 +94,11 @@ class _Counts:
         prior = (self.labels + pseudo) / (self.labels.sum() + 2 * pseudo)
         return {
             "C": _neg_log(
-                self.colour, (c.hue_bins, c.saturation_bins), blur, pseudo, (True, False)
+                self.colour,
+                (c.hue_bins, c.saturation_bins, c.value_bins),
+                blur,
+                pseudo,
+                (True, False, False),
             ),
             "N": _neg_log(
                 self.difference, (d, d, c.luma_difference_bins), blur, pseudo, (False,) * 3
@@ -129,6 +133,7 @@ class SegmentationTables:
         *,
         hue_bins: int = 32,
         saturation_bins: int = 32,
+        value_bins: int = 8,
         gradient_bins: int = 16,
         change_bins: int = 8,
         difference_bins: int = 12,
@@ -140,6 +145,7 @@ class SegmentationTables:
     ):
         self.hue_bins = hue_bins
         self.saturation_bins = saturation_bins
+        self.value_bins = value_bins
         self.gradient_bins = gradient_bins
         self.change_bins = change_bins
         self.difference_bins = difference_bins
