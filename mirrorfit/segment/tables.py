@@ -14,7 +14,6 @@ from collections.abc import Iterable
 
 import cv2
 import numpy as np
-from scipy.ndimage import gaussian_filter
 
 from mirrorfit.segment.config import TablesConfig
 from mirrorfit.segment.features import (
@@ -37,6 +36,8 @@ def _neg_log(counts: np.ndarray, shape: tuple[int, ...], blur: float, pseudo: fl
     lead = counts.shape[:-1]
     grid = counts.reshape(*lead, *shape).astype(np.float64)
     if blur > 0:
+        from scipy.ndimage import gaussian_filter  # only training needs scipy
+
         sigma = (0,) * len(lead) + (blur,) * len(shape)
         mode = ("nearest",) * len(lead) + tuple("wrap" if w else "nearest" for w in wrap)
         grid = gaussian_filter(grid, sigma, mode=mode)

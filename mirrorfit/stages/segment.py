@@ -6,12 +6,14 @@ grow with the clip's length.
 """
 
 import queue
+import re
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import imageio_ffmpeg
 
 from mirrorfit.errors import InputError
@@ -22,7 +24,6 @@ from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import SegmentConfig
 from mirrorfit.segment.model import load_model
 from mirrorfit.segment.segmenter import Segmenter
-from mirrorfit.synth.config import parse_frames
 
 _END = object()
 
@@ -38,11 +39,19 @@ class SegmentReport:
 
 def video_frame_count(video: Path) -> int:
     """Frames in a video file (from its duration and rate) or an image folder."""
+    return video_info(video)[0]
+
+
+def video_info(video: Path) -> tuple[int, tuple[int, int] | None]:
+    """(frames, (width, height)) of a video file or an image folder, without decoding."""
     if video.is_dir():
-        count = sum(1 for p in video.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        if count == 0:
+        files = sorted(p for p in video.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not files:
             raise InputError(video, "no PNG or JPEG frames in this folder")
-        return count
+        first = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED)
+        if first is None:
+            raise InputError(files[0], "not a readable image")
+        return len(files), (first.shape[1], first.shape[0])
     if not video.is_file():
         raise InputError(video, "no such video file or frame folder")
     try:
@@ -52,18 +61,26 @@ def video_frame_count(video: Path) -> int:
     except (OSError, RuntimeError, StopIteration) as exc:
         raise InputError(video, f"not a readable video ({str(exc).splitlines()[0]})") from None
     fps, duration = float(meta.get("fps") or 0), float(meta.get("duration") or 0)
-    return max(1, round(fps * duration))
+    size = meta.get("size")
+    return max(1, round(fps * duration)), (int(size[0]), int(size[1])) if size else None
+
+
+_FRAMES = re.compile(r"^\s*(\d*)\s*:\s*(\d*)\s*$")
 
 
 def frame_range(frames: str | None, n_frames: int, video: Path) -> tuple[int, int]:
-    """The frames A:B (B excluded) of a clip of n_frames; outside the clip is an error."""
-    from mirrorfit.errors import ConfigError
+    """The frames A:B (B excluded; either may be left out) of a clip of n_frames.
 
-    try:
-        start, stop = parse_frames(frames or ":")
-    except ConfigError as exc:
-        raise InputError(video, f"--frames: {exc}") from None
-    stop = n_frames if stop is None else stop
+    The same syntax as synth's --frames (parsed here: synth's config module pulls in the
+    body model, slow to import); a range outside the clip is an error.
+    """
+    m = _FRAMES.match(frames or ":")
+    if not m:
+        raise InputError(video, f"--frames must look like A:B (e.g. 0:300, 100:), got {frames!r}")
+    start = int(m.group(1)) if m.group(1) else 0
+    stop = int(m.group(2)) if m.group(2) else n_frames
+    if stop <= start:
+        raise InputError(video, f"--frames {frames}: the end must be after the start")
     if start >= n_frames or stop > n_frames:
         raise InputError(
             video, f"--frames {frames} is outside the video, which has {n_frames} frames"
@@ -128,17 +145,18 @@ def run(
             f"the model has no tables at scale 1/{missing[0]} "
             f"(it has {', '.join(f'1/{s}' for s in sorted(model.tables))})",
         )
-    n_video = video_frame_count(video)
+    n_video, size = video_info(video)
     start, stop = frame_range(frames, n_video, video)
-    first = next(iter(read_frames(video)))
-    size = (first.shape[1], first.shape[0])
+    if size is None:
+        first = next(iter(read_frames(video)))
+        size = (first.shape[1], first.shape[0])
+        del first
     if size != tuple(model.frame_size):
         raise InputError(
             video,
             f"frames are {size[0]}x{size[1]}, the model {model_path} was trained on "
             f"{model.frame_size[0]}x{model.frame_size[1]}",
         )
-    del first
     segmenter = Segmenter(model.tables, model.config, config)
     t0 = time.perf_counter()
     decoder = _Decoder(video, start, stop, config.queue_frames)
