@@ -184,6 +184,9 @@ def main() -> int:
     parser.add_argument("--size", default="1440x1080")
     parser.add_argument("--parts", default="take,paper,room,ablation,speed,memory")
     parser.add_argument("--json", type=Path, default=None, help="also write the results here")
+    parser.add_argument(
+        "--only", default=None, help="ablation: run only the variants whose names contain this"
+    )
     args = parser.parse_args()
     parts = set(args.parts.split(","))
     report = set(tomllib.loads(SPLITS.read_text())["report"])
@@ -228,22 +231,31 @@ def main() -> int:
         print()
     if "ablation" in parts:
         print("## Ablations (another take: train A 0:20, segment B)\n" + HEADER)
-        variants = {"all terms (default)": {}}
-        for term in "CNGMT":
-            variants[f"without {term}"] = {f"use_{term.lower()}": False}
+        from mirrorfit.segment.config import SegmentConfig
+
+        defaults = SegmentConfig()
+        variants = {"default": {}}
+        for term in "CNGMT":  # each term switched from its default
+            on = defaults.uses(term)
+            variants[f"{'without' if on else 'with'} {term}"] = {f"use_{term.lower()}": not on}
         variants["without post-processing"] = {"largest_component": False,
                                                "fill_holes_max_area": 0.0}  # fmt: skip
         variants["without the prior"] = {"use_prior": False}
         variants["8-connected graph"] = {"connectivity": 8}
         for name, cfg in variants.items():
+            if args.only and args.only not in name:
+                continue
             results[f"ablation {name}"] = s = segment(cache, clip_b, model, cfg, tag="_abl")
             print(row(name, s))
         few = "0:8"
-        for name, cfg in {
+        solves = {
             "bands 1/8 -> 1/2 -> 1/1 (default)": {},
             "bands 1/4 -> 1/1": {"scales": [4, 1], "band_px": [5]},
             "one full-resolution solve": {"scales": [1], "band_px": []},
-        }.items():
+        }
+        for name, cfg in solves.items():
+            if args.only and args.only not in name:
+                continue
             t = time.perf_counter()
             s = segment(cache, clip_b, model, cfg, frames=few, tag="_solve")
             s["seconds"] = round(time.perf_counter() - t, 1)
