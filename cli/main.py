@@ -16,6 +16,8 @@ BUILT: dict[str, str] = {
     "describe": "cli.describe",
     "calibrate": "cli.calibrate",
     "composite": "cli.composite",
+    "train-seg": "cli.train_seg",
+    "segment": "cli.segment",
 }
 
 

@@ -5,8 +5,6 @@ import click
 from cli.common import fail
 
 PENDING = {
-    "train-seg": "Learn segmentation lookup tables from masked frames.",
-    "segment": "Segment the person in every frame.",
     "train-rvm": "Train the RVM pose regressor.",
     "reconstruct": "Reconstruct a 3D pose per frame as BVH.",
     "simulate": "Simulate a garment on the posed body.",
