@@ -163,3 +163,42 @@ def test_unfitted_and_bad_arguments_raise_clear_errors():
         encoder.encode(motion, camera, boxes[:4])
     with pytest.raises(ValueError, match="123"):
         encoder.decode(np.zeros((5, 120)), camera, boxes, 0.04)
+
+
+def turn_about(camera: Camera, centre: np.ndarray, yaw_deg: float) -> Camera:
+    """The camera moved on a circle about the vertical axis through `centre`."""
+    from scipy.spatial.transform import Rotation
+
+    turn = Rotation.from_euler("y", yaw_deg, degrees=True).as_matrix()
+    R = camera.R @ turn.T
+    eye = centre + turn @ (camera.center - centre)
+    return Camera(camera.image_size, camera.K, R, -R @ eye, camera.dist, camera.world_unit_m)
+
+
+@pytest.mark.parametrize("yaw", [35.0, -120.0])
+def test_root_rotation_is_relative_to_the_camera(yaw):
+    motion = random_builtin_motion(seed=5)
+    centre = np.array([0.0, 95.0, 0.0])
+    camera_a = look_at([150, 120, 450], centre)
+    camera_b = turn_about(camera_a, centre, yaw)
+    boxes = silhouette_boxes(motion, camera_a)
+    encoder = PoseEncoder().fit(motion)
+    assert encoder.camera_relative_
+    vectors = encoder.encode(motion, camera_a, boxes)
+    # What camera A sees of the pose, camera B sees of the pose turned with it about `centre`.
+    decoded = encoder.decode(vectors, camera_b, boxes, motion.frame_time)
+    from scipy.spatial.transform import Rotation
+
+    turn = Rotation.from_euler("y", yaw, degrees=True).as_matrix()
+    pa, ra = forward_kinematics(motion.skeleton, motion.values)
+    pb, rb = forward_kinematics(decoded.skeleton, decoded.values)
+    np.testing.assert_allclose(pb, centre + (pa - centre) @ turn.T, atol=1e-6 * np.abs(pa).max())
+    np.testing.assert_allclose(rb, turn @ ra, atol=1e-9)
+    # The same pose seen through the turned camera encodes to the same vector.
+    turned = Motion(motion.skeleton, decoded.values, motion.frame_time)
+    np.testing.assert_allclose(encoder.encode(turned, camera_b, boxes), vectors, atol=1e-9)
+    # A world-rotation encoder decodes the same vector to a pose that is not turned.
+    world = PoseEncoder(camera_relative=False).fit(motion)
+    unturned = world.decode(world.encode(motion, camera_a, boxes), camera_b, boxes, 0.04)
+    _, rw = forward_kinematics(unturned.skeleton, unturned.values)
+    np.testing.assert_allclose(rw, ra, atol=1e-9)

@@ -4,9 +4,17 @@
 where (u_rel, v_rel) is the root joint's projection relative to the silhouette box,
 depth_m its depth along the optical axis in metres and a1..a3 the joint's Euler angles
 in its own channel order. Sines and cosines wrap smoothly where angles jump by 360.
+
+With camera_relative (the default), the topmost regressed joint's angles are those of its
+rotation as the camera sees it: its world rotation premultiplied by the camera's rotation
+(in a y-up, z-toward-the-viewer frame, so an upright subject keeps the world's Euler form).
+Like the image position and depth, that is what the pixels show, so a model trained through
+one camera decodes through another: `decode` turns the rotation back through the camera it
+is given. The joint's parent (all above it is constant) is taken as in the training motion.
 """
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from mirrorfit.errors import ConfigError
 from mirrorfit.io.camera import Camera
@@ -31,11 +39,14 @@ class PoseEncoder:
     of the training motion, the source of every value the vector does not hold),
     carried_channels_ ((n_channels,) bool, True where decode copies carried_values_),
     n_features_ (vector length: 3 + 2 per rotation channel of a regressed joint, i.e.
-    3 + 6 * len(regressed_joints_) for three-axis joints) and skeleton_.
+    3 + 6 * len(regressed_joints_) for three-axis joints), skeleton_ and
+    camera_relative_ (True when the top regressed joint's rotation is taken relative to the
+    camera: camera_relative was asked for and that joint has three rotation channels).
     """
 
-    def __init__(self, *, root: str | None = None):
+    def __init__(self, *, root: str | None = None, camera_relative: bool = True):
         self.root = root
+        self.camera_relative = camera_relative
 
     # --- fitting ---------------------------------------------------------
 
@@ -79,7 +90,39 @@ class PoseEncoder:
         self._mover = mover
         self._angle_columns = angle_columns
         self._mover_columns = mover_columns
+        self._fit_camera_relative(skeleton, regressed, is_rotation, joint_columns)
         return self
+
+    def _fit_camera_relative(self, skeleton, regressed, is_rotation, joint_columns) -> None:
+        """The top regressed joint, its angle slots in the vector and its parent's (constant)
+        world rotation."""
+        self.camera_relative_ = False
+        if not (self.camera_relative and regressed):
+            return
+        depth = _depths(skeleton)
+        top = min(regressed, key=lambda j: (depth[j], j))
+        columns = joint_columns(top)[is_rotation[joint_columns(top)]]
+        if len(columns) != 3:
+            return
+        slots = np.searchsorted(self._angle_columns, columns)
+        parent = skeleton.parents[top]
+        _, world_rot = forward_kinematics(skeleton, self.carried_values_[None])
+        self._top = top
+        self._top_slots = slots  # positions among the vector's angles, in channel order
+        self._top_order = skeleton.rotation_order(top)
+        self._top_parent_rot = world_rot[0, parent] if parent >= 0 else np.eye(3)
+        self.camera_relative_ = True
+
+    def _camera_frame(self, camera: Camera) -> np.ndarray:
+        """World -> a camera frame with y up and z toward the viewer (OpenCV's y and z flipped)."""
+        return np.diag([1.0, -1.0, -1.0]) @ camera.R
+
+    def _turn_top(self, angles_deg: np.ndarray, turn: np.ndarray) -> np.ndarray:
+        """The top joint's Euler angles (F, 3) after premultiplying its world rotation by `turn`."""
+        parent = self._top_parent_rot
+        local = Rotation.from_euler(self._top_order, angles_deg, degrees=True).as_matrix()
+        turned = parent.T @ turn @ parent @ local
+        return Rotation.from_matrix(turned).as_euler(self._top_order, degrees=True)
 
     def _choose_root(self, skeleton: Skeleton, moving: np.ndarray, joint_columns) -> int:
         if self.root is not None:
@@ -112,7 +155,12 @@ class PoseEncoder:
         vectors[:, 0] = (pixels[:, 0] - boxes[:, 0]) / boxes[:, 2]
         vectors[:, 1] = (pixels[:, 1] - boxes[:, 1]) / boxes[:, 3]
         vectors[:, 2] = depth * camera.world_unit_m
-        angles = np.radians(motion.values[:, self._angle_columns])
+        angles_deg = motion.values[:, self._angle_columns]
+        if self.camera_relative_:
+            angles_deg = angles_deg.copy()
+            top = self._top_slots
+            angles_deg[:, top] = self._turn_top(angles_deg[:, top], self._camera_frame(camera))
+        angles = np.radians(angles_deg)
         vectors[:, 3::2] = np.sin(angles)
         vectors[:, 4::2] = np.cos(angles)
         return vectors
@@ -132,8 +180,11 @@ class PoseEncoder:
         skeleton = self.skeleton_
         values = np.tile(self.carried_values_, (n_frames, 1))
         # atan2 ignores the pair's length, which renormalises regressed (sin, cos) pairs.
-        angles = np.arctan2(vectors[:, 3::2], vectors[:, 4::2])
-        values[:, self._angle_columns] = np.degrees(np.unwrap(angles, axis=0))
+        angles = np.degrees(np.arctan2(vectors[:, 3::2], vectors[:, 4::2]))
+        if self.camera_relative_:
+            top = self._top_slots
+            angles[:, top] = self._turn_top(angles[:, top], self._camera_frame(camera).T)
+        values[:, self._angle_columns] = np.degrees(np.unwrap(np.radians(angles), axis=0))
 
         pixels = np.stack(
             [
@@ -167,6 +218,7 @@ class PoseEncoder:
         sk = self.skeleton_
         return {
             "root": self.root,
+            "camera_relative": self.camera_relative,
             "skeleton": {
                 "names": list(sk.names),
                 "parents": sk.parents.tolist(),
@@ -198,7 +250,10 @@ class PoseEncoder:
             for i, c in enumerate(skeleton.channels[j]):
                 if c in ROTATION_CHANNELS:
                     moved[starts[j] + i] += 1.0
-        encoder = cls(root=data["root_joint"]).fit(Motion(skeleton, [still, moved], 1.0))
+        # An encoder saved before camera_relative existed encoded world rotations.
+        relative = bool(data.get("camera_relative", False))
+        encoder = cls(root=data["root_joint"], camera_relative=relative)
+        encoder.fit(Motion(skeleton, [still, moved], 1.0))
         encoder.root = data["root"]
         return encoder
 
