@@ -9,7 +9,6 @@ PENDING = {
     "train-seg": "Learn segmentation lookup tables from masked frames.",
     "segment": "Segment the person in every frame.",
     "describe": "Compute per-frame marker and gradient descriptors.",
-    "train-rvm": "Train the RVM pose regressor.",
     "reconstruct": "Reconstruct a 3D pose per frame as BVH.",
     "simulate": "Simulate a garment on the posed body.",
     "composite": "Composite the rendered garment into the video.",

@@ -22,6 +22,7 @@ import json
 import numpy as np
 
 from mirrorfit.io.features import FeatureSet
+from mirrorfit.progress import Progress, no_progress
 from mirrorfit.rvm.histograms import feature_context, shape_context
 from mirrorfit.rvm.kmeans import KMeans, nearest
 from mirrorfit.skeleton.pose_vector import NotFittedError
@@ -64,6 +65,7 @@ class Codebook:
         live = np.any(rows != 0, axis=1)
         if np.any(live):
             index, d2 = nearest(rows[live], self.centers_, self.votes)
+            d2 = d2.astype(np.float64)
             weights = np.exp(-(d2 - d2[:, :1]) / (2.0 * self.sigma2_))
             weights /= weights.sum(axis=1, keepdims=True)
             flat = owner[live][:, None] * self.n_centres + index
@@ -253,7 +255,7 @@ class FrameDescriptor:
         if not hasattr(self, "codebooks_"):
             raise NotFittedError("this FrameDescriptor is not fitted yet: call fit(features)")
 
-    def transform(self, features: FeatureSet) -> np.ndarray:
+    def transform(self, features: FeatureSet, progress: Progress = no_progress) -> np.ndarray:
         """(F, n_features_) descriptors; rows of frames without a person are zeros."""
         self._check_fitted()
         out = np.zeros((features.n_frames, self.n_features_))
@@ -261,6 +263,7 @@ class FrameDescriptor:
         for s in range(0, len(frames), CHUNK_FRAMES):
             chunk = frames[s : s + CHUNK_FRAMES]
             out[chunk] = self._describe(features, chunk)
+            progress(s + len(chunk), len(frames), "describing")
         return out
 
     def _describe(self, features: FeatureSet, frames: np.ndarray) -> np.ndarray:

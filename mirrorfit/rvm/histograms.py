@@ -52,8 +52,11 @@ def _log_polar_bins(delta: np.ndarray, scale: np.ndarray, inner: float) -> tuple
 
 
 def _normalised_rows(counts: np.ndarray) -> np.ndarray:
+    """Rows summing to 1 (float32: these are many and only voted with), zero rows kept."""
+    counts = counts.astype(np.float32)
     total = counts.sum(axis=1, keepdims=True)
-    return np.divide(counts, total, out=np.zeros_like(counts), where=total > 0)
+    np.divide(counts, total, out=counts, where=total > 0)
+    return counts
 
 
 def feature_context(
@@ -79,7 +82,7 @@ def feature_context(
     local[rows] = np.arange(len(rows))
     i, j = _pairs(xy, offsets, frames, radius)
     if len(i) == 0:
-        return np.zeros((len(rows), FC_BINS)), owner
+        return np.zeros((len(rows), FC_BINS), np.float32), owner
     delta = (xy[j] - xy[i]).astype(np.float64)
     scale = np.asarray(radius, dtype=np.float64)[owner[local[i]]]
     radial, angular = _log_polar_bins(delta, scale, inner)
@@ -88,7 +91,7 @@ def feature_context(
     bins = (radial * N_ANGULAR + angular) * N_COLOURS + colour
     flat = local[i][keep] * FC_BINS + bins[keep]
     counts = np.bincount(flat, minlength=len(rows) * FC_BINS).reshape(len(rows), FC_BINS)
-    return _normalised_rows(counts.astype(np.float64)), owner
+    return _normalised_rows(counts), owner
 
 
 def shape_context(
@@ -109,7 +112,7 @@ def shape_context(
     local[rows] = np.arange(len(rows))
     i, j = _pairs(xy, offsets, frames, np.full(len(frames), np.inf))
     if len(i) == 0:
-        return np.zeros((len(rows), SC_BINS)), owner
+        return np.zeros((len(rows), SC_BINS), np.float32), owner
     delta = (xy[j] - xy[i]).astype(np.float64)
     dist = np.hypot(delta[:, 0], delta[:, 1])
     frame_of_pair = owner[local[i]]
@@ -121,4 +124,4 @@ def shape_context(
     keep = radial >= 0
     flat = local[i][keep] * SC_BINS + (radial * N_ANGULAR + angular)[keep]
     counts = np.bincount(flat, minlength=len(rows) * SC_BINS).reshape(len(rows), SC_BINS)
-    return _normalised_rows(counts.astype(np.float64)), owner
+    return _normalised_rows(counts), owner

@@ -7,15 +7,27 @@ and then every row is assigned.
 """
 
 import numpy as np
+from scipy import sparse
 
 from mirrorfit.skeleton.pose_vector import NotFittedError
 
 CHUNK_ELEMENTS = 4_000_000  # rows x centres per block of the distance matrix (32 MB float64)
 
 
-def squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def row_norms2(x: np.ndarray) -> np.ndarray:
+    return np.einsum("ij,ij->i", x, x)
+
+
+def squared_distances(
+    a: np.ndarray, b: np.ndarray, b_norms2: np.ndarray | None = None
+) -> np.ndarray:
     """(len(a), len(b)) squared Euclidean distances, clipped at 0 (rounding)."""
-    d = np.einsum("ij,ij->i", a, a)[:, None] - 2.0 * (a @ b.T) + np.einsum("ij,ij->i", b, b)
+    if b_norms2 is None:
+        b_norms2 = row_norms2(b)
+    d = a @ b.T
+    d *= -2.0
+    d += row_norms2(a)[:, None]
+    d += b_norms2[None, :]
     return np.maximum(d, 0.0, out=d)
 
 
@@ -25,15 +37,17 @@ def _chunk_rows(n_centres: int) -> int:
 
 def nearest(x: np.ndarray, centres: np.ndarray, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """The k nearest centres of each row: indices (n, k) and squared distances (n, k),
-    nearest first; computed in chunks so memory stays bounded."""
-    x = np.asarray(x, dtype=np.float64)
-    centres = np.asarray(centres, dtype=np.float64)
+    nearest first; computed in chunks so memory stays bounded (in float32 when x is)."""
+    dtype = np.float32 if np.asarray(x).dtype == np.float32 else np.float64
+    x = np.asarray(x, dtype=dtype)
+    centres = np.asarray(centres, dtype=dtype)
     k = min(k, len(centres))
     index = np.empty((len(x), k), dtype=np.int64)
-    dist = np.empty((len(x), k))
+    dist = np.empty((len(x), k), dtype=dtype)
     step = _chunk_rows(len(centres))
+    centre_norms2 = row_norms2(centres)
     for start in range(0, len(x), step):
-        d = squared_distances(x[start : start + step], centres)
+        d = squared_distances(x[start : start + step], centres, centre_norms2)
         if k < d.shape[1]:
             part = np.argpartition(d, k - 1, axis=1)[:, :k]
         else:
@@ -86,8 +100,10 @@ class KMeans:
         for n_iter in range(1, self.max_iter + 1):  # noqa: B007 (n_iter_ below)
             labels, _ = nearest(sample, centres)
             labels = labels[:, 0]
-            sums = np.zeros_like(centres)
-            np.add.at(sums, labels, sample)
+            onehot = sparse.csr_matrix(
+                (np.ones(len(labels)), (labels, np.arange(len(labels)))), shape=(k, len(labels))
+            )
+            sums = onehot @ sample
             counts = np.bincount(labels, minlength=k)
             moved = centres.copy()
             filled = counts > 0
@@ -119,7 +135,8 @@ def _kmeans_plus_plus(x: np.ndarray, k: int, rng: np.random.Generator) -> np.nda
     n_trials = 2 + int(np.log(k))
     centres = np.empty((k, x.shape[1]))
     centres[0] = x[rng.integers(len(x))]
-    closest = squared_distances(x, centres[:1])[:, 0]
+    norms2 = row_norms2(x)
+    closest = squared_distances(centres[:1], x, norms2)[0]
     for c in range(1, k):
         total = closest.sum()
         if total <= 0:  # fewer distinct rows than centres were asked for
@@ -127,7 +144,7 @@ def _kmeans_plus_plus(x: np.ndarray, k: int, rng: np.random.Generator) -> np.nda
             continue
         candidates = np.searchsorted(np.cumsum(closest), rng.uniform(0, total, n_trials))
         candidates = np.minimum(candidates, len(x) - 1)
-        trial = np.minimum(closest[None, :], squared_distances(x[candidates], x))
+        trial = np.minimum(closest[None, :], squared_distances(x[candidates], x, norms2))
         best = int(np.argmin(trial.sum(axis=1)))
         centres[c] = x[candidates[best]]
         closest = trial[best]

@@ -1,0 +1,99 @@
+"""`train-rvm`'s settings; defaults equal to configs/rvm.toml (a test keeps them so).
+
+A `--config` file holds a `[train_rvm]` table with `[train_rvm.descriptor]`,
+`[train_rvm.regressor]` and `[train_rvm.skin]`; command-line options override it.
+"""
+
+from dataclasses import dataclass, field
+
+from mirrorfit.errors import ConfigError
+from mirrorfit.rvm.descriptors import HOG_MODES, KINDS
+from mirrorfit.rvm.regressor import KERNELS
+
+
+@dataclass
+class DescriptorConfig:
+    """FrameDescriptor's settings (paper 3.1.2-3.1.4)."""
+
+    kind: str = "fc+hog"  # fc+hog | fc | hog | silhouette
+    n_fc: int = 200  # FC codebook centres
+    n_hog: int = 100  # HOG codebook centres
+    n_sil: int = 100  # shape-context codebook centres (silhouette baseline)
+    votes: int = 5  # nearest centres each histogram votes into
+    fc_radius: float = 0.3  # FC neighbourhood radius R, as a fraction of the box height
+    fc_inner: float = 0.08  # innermost log-radius edge, fraction of R
+    sc_inner: float = 0.125  # shape context radial range, in mean contour point distances
+    sc_outer: float = 2.0
+    hog_mode: str = "frame"  # frame: a frame's whole 16x16x36 grid is quantised | block
+    sil_box: bool = True  # the silhouette baseline also gets the 4 box values
+    box_weight: float = 1.0  # scale of the box values against the unit-length histograms
+    codebook_rows: int = 60000  # histograms at most (drawn at random) per codebook's k-means
+    kmeans_iter: int = 30  # Lloyd iterations of the codebooks
+
+    def validate(self) -> None:
+        if self.kind not in KINDS:
+            raise ConfigError(f"descriptor.kind: {self.kind!r} is not one of {', '.join(KINDS)}")
+        if self.hog_mode not in HOG_MODES:
+            raise ConfigError(f"descriptor.hog_mode: {self.hog_mode!r} is not frame or block")
+        if min(self.n_fc, self.n_hog, self.n_sil, self.votes, self.kmeans_iter) < 1:
+            raise ConfigError("descriptor: codebook sizes, votes and kmeans_iter must be >= 1")
+        if not (self.fc_radius > 0 and 0 < self.fc_inner < 1):
+            raise ConfigError("descriptor: need fc_radius > 0 and 0 < fc_inner < 1")
+        if not 0 < self.sc_inner < self.sc_outer:
+            raise ConfigError("descriptor: need 0 < sc_inner < sc_outer")
+        if self.box_weight < 0 or self.codebook_rows < 1:
+            raise ConfigError("descriptor: box_weight >= 0 and codebook_rows >= 1")
+
+
+@dataclass
+class RegressorConfig:
+    """RVMRegressor's settings (paper 3.2)."""
+
+    n_basis: int = 1000  # S: candidate basis functions (paper: 512, 768, 1024, 1500)
+    kernel: str = "gaussian"  # gaussian exp(-d^2 / (2 w^2)) | linear (the distance d)
+    width: float = 0.0  # kernel width w; 0: width_scale x the median basis distance
+    width_scale: float = 1.0
+    bias: bool = True  # a constant basis function besides the kernels
+    max_iter: int = 5000  # sparse Bayesian updates at most
+    tol: float = 1e-7  # stop below this log-likelihood gain per output and frame
+    refresh_every: int = 25  # noise re-estimated, posterior recomputed every so many updates
+    kmeans_iter: int = 15  # Lloyd iterations of the basis selection
+
+    def validate(self) -> None:
+        if self.kernel not in KERNELS:
+            raise ConfigError(f"regressor.kernel: {self.kernel!r} is not gaussian or linear")
+        if self.n_basis < 1 or self.max_iter < 1 or self.refresh_every < 1:
+            raise ConfigError("regressor: n_basis, max_iter and refresh_every must be >= 1")
+        if self.width < 0 or self.width_scale <= 0 or self.tol < 0:
+            raise ConfigError("regressor: width >= 0, width_scale > 0 and tol >= 0")
+        if self.kmeans_iter < 1:
+            raise ConfigError("regressor.kmeans_iter must be >= 1")
+
+
+@dataclass
+class SkinTrainConfig:
+    """The skin classifier trained when --video and --skin-masks are given."""
+
+    bins: int = 32  # RGB histogram bins per channel (a divisor of 256)
+    frame_step: int = 5  # every so many frames are sampled
+    pixels_per_frame: int = 4000  # pixels drawn per sampled frame, half of them skin
+
+    def validate(self) -> None:
+        if not (2 <= self.bins <= 256 and 256 % self.bins == 0):
+            raise ConfigError("skin.bins must divide 256 and be within 2..256")
+        if self.frame_step < 1 or self.pixels_per_frame < 2:
+            raise ConfigError("skin: frame_step >= 1 and pixels_per_frame >= 2")
+
+
+@dataclass
+class TrainRVMConfig:
+    seed: int = 0  # k-means seeding and every sample drawn
+    pose_root: str = ""  # joint whose image position and depth the vector holds; "": automatic
+    camera_relative: bool = True  # the top joint's rotation is taken relative to the camera
+    descriptor: DescriptorConfig = field(default_factory=DescriptorConfig)
+    regressor: RegressorConfig = field(default_factory=RegressorConfig)
+    skin: SkinTrainConfig = field(default_factory=SkinTrainConfig)
+
+    def validate(self) -> None:
+        for table in (self.descriptor, self.regressor, self.skin):
+            table.validate()
