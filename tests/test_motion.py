@@ -95,6 +95,11 @@ def test_config_file_sits_between_defaults_and_options(tmp_path):
 
 
 def test_unbuilt_subcommands_say_so():
-    result = CliRunner().invoke(main, ["train-rvm", "--features", "x.npz"])
+    from cli.not_implemented import PENDING
+
+    if not PENDING:
+        pytest.skip("every subcommand is built")
+    name = sorted(PENDING)[0]
+    result = CliRunner().invoke(main, [name, "--features", "x.npz"])
     assert result.exit_code == 1
-    assert result.output.strip() == "error: train-rvm is not implemented yet"
+    assert result.output.strip() == f"error: {name} is not implemented yet"
