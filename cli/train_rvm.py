@@ -44,8 +44,9 @@ FILE = click.Path(dir_okay=False)
 @click.option(
     "--video",
     multiple=True,
-    type=FILE,
-    help="The clip's video, to train the skin classifier (one per triple, with --skin-masks).",
+    type=click.Path(),
+    help="The clip's video (or folder of frames), to train the skin classifier (one per "
+    "triple, with --skin-masks).",
 )
 @click.option(
     "--skin-masks",
