@@ -2,12 +2,12 @@ import cv2
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from test_train_rvm import make_clip, one_error_line
 
 from cli.main import main
 from mirrorfit.io.features import read_features
 from mirrorfit.io.masks import write_mask
 from mirrorfit.io.rvm_model import load_pose_model
-from test_train_rvm import make_clip, one_error_line
 
 skin_module = pytest.importorskip("mirrorfit.describe.skin")
 

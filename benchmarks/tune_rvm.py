@@ -1,0 +1,131 @@
+"""Descriptor and RVM settings compared on train-split clips (never the report split).
+
+    python benchmarks/tune_rvm.py --clips /work/data/pose720/train --val-styles old,sad \
+        --variant kind=fc+hog --variant kind=fc+hog,hog_mode=block --variant kind=silhouette
+
+Clips whose style (the third part of dataset-1_<motion>_<style>_001) is in --val-styles
+validate; the rest train. Each variant is `key=value,...` over DescriptorConfig and
+RegressorConfig fields. Prints per variant: mean absolute angle error (degrees, wrapped, over
+the regressed rotation channels, from the pose vectors' (sin, cos) pairs) on the validation
+and training frames, relevant vectors, and times.
+"""
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mirrorfit.config import from_dict
+from mirrorfit.rvm.config import DescriptorConfig, RegressorConfig, TrainRVMConfig
+from mirrorfit.rvm.model import make_descriptor, make_regressor
+from mirrorfit.skeleton.model import Motion
+from mirrorfit.skeleton.pose_vector import PoseEncoder
+from mirrorfit.stages.train_rvm import Clip, _load, _usable, concat_features
+
+
+def angle_error_deg(pred: np.ndarray, truth: np.ndarray) -> float:
+    a = np.arctan2(pred[:, 3::2], pred[:, 4::2])
+    b = np.arctan2(truth[:, 3::2], truth[:, 4::2])
+    return float(np.degrees(np.abs(np.angle(np.exp(1j * (a - b))))).mean())
+
+
+def parse_variant(text: str) -> TrainRVMConfig:
+    descriptor, regressor = {}, {}
+    d_fields = {f.name: f for f in dataclasses.fields(DescriptorConfig)}
+    for item in filter(None, text.split(",")):
+        key, value = item.split("=")
+        try:
+            parsed = int(value)
+        except ValueError:
+            try:
+                parsed = float(value)
+            except ValueError:
+                parsed = {"true": True, "false": False}.get(value, value)
+        if key in d_fields:
+            if d_fields[key].type in (float, "float") and isinstance(parsed, int):
+                parsed = float(parsed)
+            descriptor[key] = parsed
+        else:
+            if key in ("width", "width_scale", "tol") and isinstance(parsed, int):
+                parsed = float(parsed)
+            regressor[key] = parsed
+    base = TrainRVMConfig()
+    return dataclasses.replace(
+        base,
+        descriptor=from_dict(DescriptorConfig, descriptor, "variant"),
+        regressor=from_dict(RegressorConfig, regressor, "variant"),
+    )
+
+
+def load(folders: list[Path]):
+    items = [_load(Clip(f / "features.npz", f / "pose.bvh", f / "camera.json")) for f in folders]
+    return items
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--clips", type=Path, required=True)
+    parser.add_argument("--val-styles", default="old,sad")
+    parser.add_argument("--variant", action="append", default=[])
+    parser.add_argument("--max-clips", type=int, default=0)
+    args = parser.parse_args()
+    folders = sorted(p.parent for p in args.clips.glob("*/features.npz"))
+    if args.max_clips:
+        folders = folders[: args.max_clips]
+    styles = set(args.val_styles.split(","))
+    val = [f for f in folders if f.name.split("_")[2] in styles]
+    train = [f for f in folders if f not in val]
+    t0 = time.perf_counter()
+    train_items, val_items = load(train), load(val)
+    print(f"{len(train)} training clips, {len(val)} validation clips; read in "
+          f"{time.perf_counter() - t0:.1f} s")  # fmt: skip
+    skeleton = train_items[0].motion.skeleton
+
+    def targets(items, encoder):
+        out = []
+        for item in items:
+            u = _usable(item.features)
+            motion = Motion(skeleton, item.motion.values[u], item.motion.frame_time)
+            out.append(encoder.encode(motion, item.camera, item.features.box[u]))
+        return np.concatenate(out)
+
+    values = np.concatenate([i.motion.values[_usable(i.features)] for i in train_items])
+    encoder = PoseEncoder().fit(Motion(skeleton, values, 0.04))
+    y_train, y_val = targets(train_items, encoder), targets(val_items, encoder)
+    f_train = concat_features([i.features for i in train_items])
+    f_val = concat_features([i.features for i in val_items])
+    u_train, u_val = _usable(f_train), _usable(f_val)
+    f_train.has_person &= u_train
+    f_val.has_person &= u_val
+    print(f"{len(y_train)} training frames, {len(y_val)} validation frames, "
+          f"{encoder.n_features_} pose values")  # fmt: skip
+    mean_pose = angle_error_deg(np.repeat(y_train.mean(0, keepdims=True), len(y_val), 0), y_val)
+    print(f"baseline (mean training pose): {mean_pose:.2f} deg on validation")
+    cache = {}
+    for text in args.variant or ["kind=fc+hog"]:
+        config = parse_variant(text)
+        key = repr(config.descriptor)
+        t0 = time.perf_counter()
+        if key not in cache:
+            descriptor = make_descriptor(config).fit(f_train)
+            x_train = descriptor.transform(f_train)[u_train]
+            cache[key] = (x_train, descriptor.transform(f_val)[u_val])
+        x_train, x_val = cache[key]
+        t_desc = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        regressor = make_regressor(config).fit(x_train, y_train)
+        t_rvm = time.perf_counter() - t0
+        err_val = angle_error_deg(regressor.predict(x_val), y_val)
+        err_train = angle_error_deg(regressor.predict(x_train), y_train)
+        print(
+            f"{text:50s} val {err_val:6.2f} deg  train {err_train:6.2f} deg  "
+            f"{regressor.n_relevant_:4d}/{len(regressor.basis_)} relevant  "
+            f"width {regressor.width_:.3f}  descriptor {t_desc:.0f} s  rvm {t_rvm:.0f} s",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
