@@ -19,7 +19,8 @@ import numpy as np
 
 from mirrorfit.config import from_dict
 from mirrorfit.rvm.config import DescriptorConfig, RegressorConfig, TrainRVMConfig
-from mirrorfit.rvm.model import make_descriptor, make_regressor
+from mirrorfit.rvm.kmeans import nearest
+from mirrorfit.rvm.model import make_descriptor, make_regressor, output_scale
 from mirrorfit.skeleton.model import Motion
 from mirrorfit.skeleton.pose_vector import PoseEncoder
 from mirrorfit.stages.train_rvm import Clip, _load, _usable, concat_features
@@ -59,8 +60,14 @@ def parse_variant(text: str) -> TrainRVMConfig:
     )
 
 
-def load(folders: list[Path]):
+def load(folders: list[Path], step: int):
+    """The clips, every `step`-th frame (neighbouring frames are nearly the same pose)."""
     items = [_load(Clip(f / "features.npz", f / "pose.bvh", f / "camera.json")) for f in folders]
+    if step > 1:
+        for item in items:
+            keep = np.arange(0, item.features.n_frames, step)
+            item.features = item.features.subset(keep)
+            item.motion = Motion(item.motion.skeleton, item.motion.values[keep], 0.04)
     return items
 
 
@@ -70,6 +77,8 @@ def main() -> None:
     parser.add_argument("--val-styles", default="old,sad")
     parser.add_argument("--variant", action="append", default=[])
     parser.add_argument("--max-clips", type=int, default=0)
+    parser.add_argument("--train-step", type=int, default=1, help="every so many frames")
+    parser.add_argument("--val-step", type=int, default=1)
     args = parser.parse_args()
     folders = sorted(p.parent for p in args.clips.glob("*/features.npz"))
     if args.max_clips:
@@ -78,7 +87,7 @@ def main() -> None:
     val = [f for f in folders if f.name.split("_")[2] in styles]
     train = [f for f in folders if f not in val]
     t0 = time.perf_counter()
-    train_items, val_items = load(train), load(val)
+    train_items, val_items = load(train, args.train_step), load(val, args.val_step)
     print(f"{len(train)} training clips, {len(val)} validation clips; read in "
           f"{time.perf_counter() - t0:.1f} s")  # fmt: skip
     skeleton = train_items[0].motion.skeleton
@@ -115,12 +124,17 @@ def main() -> None:
         x_train, x_val = cache[key]
         t_desc = time.perf_counter() - t0
         t0 = time.perf_counter()
-        regressor = make_regressor(config).fit(x_train, y_train)
+        regressor = make_regressor(config).fit(
+            x_train, y_train, output_scale(config, y_train.shape[1])
+        )
         t_rvm = time.perf_counter() - t0
-        err_val = angle_error_deg(regressor.predict(x_val), y_val)
+        pred = regressor.predict(x_val)
+        err_val = angle_error_deg(pred, y_val)
+        nn = nearest(x_val, x_train)[0][:, 0]
+        err_nn = angle_error_deg(y_train[nn], y_val)
         err_train = angle_error_deg(regressor.predict(x_train), y_train)
         print(
-            f"{text:50s} val {err_val:6.2f} deg  train {err_train:6.2f} deg  "
+            f"{text:50s} val {err_val:6.2f} deg  train {err_train:6.2f} deg  1-NN {err_nn:6.2f}  "
             f"{regressor.n_relevant_:4d}/{len(regressor.basis_)} relevant  "
             f"width {regressor.width_:.3f}  descriptor {t_desc:.0f} s  rvm {t_rvm:.0f} s",
             flush=True,

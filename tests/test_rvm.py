@@ -106,3 +106,13 @@ def test_unfitted_and_bad_inputs_are_refused():
     model = RVMRegressor(n_basis=50, width=1.5).fit(x, noisy)
     with pytest.raises(ValueError, match=r"\(n, 2\)"):
         model.predict(np.zeros((3, 5)))
+
+
+def test_output_scale_sets_the_units_of_the_shared_noise():
+    x, clean, noisy = sparse_problem(seed=4)
+    model = RVMRegressor(n_basis=300, width=1.5).fit(x, noisy, y_scale=[0.0, 1.0, 1.0, 1.0])
+    np.testing.assert_allclose(model.y_scale_, [noisy[:, 0].std(), 1.0, 1.0, 1.0])
+    # One noise level in those units: every output's noise std is the same but the first's.
+    np.testing.assert_allclose(model.noise_std_[1:], model.noise_std_[1])
+    x_new, clean_new, _ = sparse_problem(seed=5)
+    assert np.sqrt(np.mean((model.predict(x_new) - clean_new) ** 2)) < 0.03

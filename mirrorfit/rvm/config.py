@@ -10,6 +10,8 @@ from mirrorfit.errors import ConfigError
 from mirrorfit.rvm.descriptors import HOG_MODES, KINDS
 from mirrorfit.rvm.regressor import KERNELS
 
+OUTPUT_SCALES = ("root", "all")
+
 
 @dataclass
 class DescriptorConfig:
@@ -28,6 +30,7 @@ class DescriptorConfig:
     sil_box: bool = True  # the silhouette baseline also gets the 4 box values
     box_weight: float = 1.0  # scale of the box values against the unit-length histograms
     codebook_rows: int = 60000  # histograms at most (drawn at random) per codebook's k-means
+    codebook_frames: int = 10000  # frames at most those are drawn from
     kmeans_iter: int = 30  # Lloyd iterations of the codebooks
 
     def validate(self) -> None:
@@ -41,8 +44,8 @@ class DescriptorConfig:
             raise ConfigError("descriptor: need fc_radius > 0 and 0 < fc_inner < 1")
         if not 0 < self.sc_inner < self.sc_outer:
             raise ConfigError("descriptor: need 0 < sc_inner < sc_outer")
-        if self.box_weight < 0 or self.codebook_rows < 1:
-            raise ConfigError("descriptor: box_weight >= 0 and codebook_rows >= 1")
+        if self.box_weight < 0 or self.codebook_rows < 1 or self.codebook_frames < 1:
+            raise ConfigError("descriptor: box_weight >= 0, codebook_rows and _frames >= 1")
 
 
 @dataclass
@@ -58,8 +61,12 @@ class RegressorConfig:
     tol: float = 1e-7  # stop below this log-likelihood gain per output and frame
     refresh_every: int = 25  # noise re-estimated, posterior recomputed every so many updates
     kmeans_iter: int = 15  # Lloyd iterations of the basis selection
+    output_scale: str = "root"  # root: (sin, cos) values as they are, the root's position and
+    # depth divided by their spread, all sharing one noise level | all: every output by its spread
 
     def validate(self) -> None:
+        if self.output_scale not in OUTPUT_SCALES:
+            raise ConfigError(f"regressor.output_scale: {self.output_scale!r} is not root or all")
         if self.kernel not in KERNELS:
             raise ConfigError(f"regressor.kernel: {self.kernel!r} is not gaussian or linear")
         if self.n_basis < 1 or self.max_iter < 1 or self.refresh_every < 1:

@@ -103,7 +103,9 @@ class FrameDescriptor:
     hog_mode: "frame" or "block" (see the module doc); box_weight: scale of the 4 box values
     against the unit-length histogram parts; codebook_rows: histograms (markers, blocks,
     contour points; or frames for hog_mode "frame") at most that a codebook is learnt from,
-    drawn at random; kmeans_iter: Lloyd iterations; random_state: seed.
+    drawn at random; codebook_frames: frames at most they are drawn from (bounds the memory
+    of the whole-frame HOG codebook: 9216 values a frame); kmeans_iter: Lloyd iterations;
+    random_state: seed.
 
     After `fit`: codebooks_ (dict part -> Codebook), n_features_.
     """
@@ -124,6 +126,7 @@ class FrameDescriptor:
         sil_box: bool = True,
         box_weight: float = 1.0,
         codebook_rows: int = 60_000,
+        codebook_frames: int = 10_000,
         kmeans_iter: int = 30,
         random_state: int = 0,
     ):
@@ -140,13 +143,14 @@ class FrameDescriptor:
         self.sil_box = sil_box
         self.box_weight = box_weight
         self.codebook_rows = codebook_rows
+        self.codebook_frames = codebook_frames
         self.kmeans_iter = kmeans_iter
         self.random_state = random_state
 
     PARAMS = (
         "kind", "n_fc", "n_hog", "n_sil", "votes", "fc_radius", "fc_inner", "sc_inner",
-        "sc_outer", "hog_mode", "sil_box", "box_weight", "codebook_rows", "kmeans_iter",
-        "random_state",
+        "sc_outer", "hog_mode", "sil_box", "box_weight", "codebook_rows", "codebook_frames",
+        "kmeans_iter", "random_state",
     )  # fmt: skip
 
     def get_params(self) -> dict:
@@ -199,7 +203,8 @@ class FrameDescriptor:
     def _hog_rows(self, features: FeatureSet, frames: np.ndarray):
         hog = features.hog[frames].astype(np.float64)
         if self.hog_mode == "frame":
-            return _l2_rows(hog.reshape(len(frames), -1)), np.arange(len(frames))
+            rows = _l2_rows(hog.reshape(len(frames), -1)).astype(np.float32)
+            return rows, np.arange(len(frames))
         blocks = hog.reshape(-1, hog.shape[-1])
         return blocks, np.repeat(np.arange(len(frames)), hog.shape[1] * hog.shape[2])
 
@@ -222,6 +227,7 @@ class FrameDescriptor:
             # Enough frames for codebook_rows rows, then the rows themselves sampled.
             per_frame = self._rows_per_frame(part, features, frames)
             n_frames = int(min(len(frames), np.ceil(2 * self.codebook_rows / max(per_frame, 1))))
+            n_frames = min(n_frames, self.codebook_frames)
             chosen = np.sort(rng.choice(frames, n_frames, replace=False))
             rows = np.concatenate(
                 [

@@ -42,9 +42,20 @@ def make_descriptor(config: TrainRVMConfig) -> FrameDescriptor:
         sil_box=d.sil_box,
         box_weight=d.box_weight,
         codebook_rows=d.codebook_rows,
+        codebook_frames=d.codebook_frames,
         kmeans_iter=d.kmeans_iter,
         random_state=config.seed,
     )
+
+
+def output_scale(config: TrainRVMConfig, n_outputs: int) -> np.ndarray | None:
+    """`fit`'s y_scale for pose vectors: 0 (the output's spread) for the root's image position
+    and depth, 1 for the (sin, cos) values (angle errors count alike); None for "all"."""
+    if config.regressor.output_scale == "all":
+        return None
+    scale = np.ones(n_outputs)
+    scale[:3] = 0.0
+    return scale
 
 
 def make_regressor(config: TrainRVMConfig) -> RVMRegressor:

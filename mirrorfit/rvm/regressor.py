@@ -3,9 +3,10 @@
 
 Model: Y = Phi W + noise, Phi = [kernel(x, basis_1..S), 1]. One precision alpha_m per basis
 function, SHARED by every output, so all outputs use the same relevance vectors. The outputs
-are standardised (mean 0, unit spread) and then share one noise precision beta: the noise of
-an output is taken proportional to its spread (a per-output beta would make the sparsity
-factor s_m differ per output and lose the closed-form alpha update below).
+are centred and divided by a scale (by default their spread; `fit`'s y_scale chooses) and
+then share one noise precision beta: an output's noise is taken proportional to its scale
+(a per-output beta would make the sparsity factor s_m differ per output and lose the
+closed-form alpha update below).
 
 With s_m and q_mv the sparsity and quality factors (shared s, per-output q), the marginal
 likelihood's dependence on alpha_m is 1/2 [V log(a/(a+s)) + sum_v q_v^2 / (a+s)], maximised by
@@ -90,7 +91,15 @@ class RVMRegressor:
 
     # --- fitting ---------------------------------------------------------------
 
-    def fit(self, X: np.ndarray, Y: np.ndarray) -> "RVMRegressor":
+    def fit(
+        self, X: np.ndarray, Y: np.ndarray, y_scale: np.ndarray | None = None
+    ) -> "RVMRegressor":
+        """Learn from descriptors X (n, d) and targets Y (n, v) or (n,).
+
+        y_scale: (v,) units the outputs are measured in before they share one noise level
+        (each output's noise is taken proportional to it); None: each output's spread.
+        Entries <= 0 also take the output's spread.
+        """
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, not {self.kernel!r}")
         if self.n_basis < 1:
@@ -113,7 +122,11 @@ class RVMRegressor:
         self.width_ = self._choose_width()
         self.y_mean_ = Y.mean(axis=0)
         spread = Y.std(axis=0)
-        self.y_scale_ = np.where(spread > 1e-12 * max(1.0, np.abs(Y).max()), spread, 1.0)
+        spread = np.where(spread > 1e-12 * max(1.0, np.abs(Y).max()), spread, 1.0)
+        if y_scale is not None:
+            y_scale = np.broadcast_to(np.asarray(y_scale, dtype=np.float64), spread.shape)
+            spread = np.where(y_scale > 0, y_scale, spread)
+        self.y_scale_ = spread
         Ys = (Y - self.y_mean_) / self.y_scale_
         phi = self._design(X, self.basis_, self.width_, self.bias)
         gram = phi.T @ phi

@@ -22,7 +22,7 @@ from mirrorfit.io.rvm_model import save_pose_model
 from mirrorfit.io.video import read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.rvm.config import TrainRVMConfig
-from mirrorfit.rvm.model import PoseModel, make_descriptor, make_regressor
+from mirrorfit.rvm.model import PoseModel, make_descriptor, make_regressor, output_scale
 from mirrorfit.skeleton.model import Motion
 from mirrorfit.skeleton.pose_vector import PoseEncoder
 
@@ -166,7 +166,8 @@ def run(
 
     t0 = time.perf_counter()
     progress(0, None, "training the RVM")
-    regressor = make_regressor(config).fit(descriptors, targets)
+    scale = output_scale(config, targets.shape[1])
+    regressor = make_regressor(config).fit(descriptors, targets, scale)
     seconds["regressor"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
