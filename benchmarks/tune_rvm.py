@@ -113,15 +113,27 @@ def main() -> None:
     mean_pose = angle_error_deg(np.repeat(y_train.mean(0, keepdims=True), len(y_val), 0), y_val)
     print(f"baseline (mean training pose): {mean_pose:.2f} deg on validation")
     cache = {}
+
+    def part(config: TrainRVMConfig, kind: str):
+        """One part's descriptor (train, val), from a single-part FrameDescriptor; with the
+        same seed each part's codebook is the one the combined descriptor learns."""
+        single = dataclasses.replace(config.descriptor, kind=kind)
+        key = repr(single)
+        if key not in cache:
+            d = make_descriptor(dataclasses.replace(config, descriptor=single)).fit(f_train)
+            cache[key] = (d.transform(f_train)[u_train], d.transform(f_val)[u_val])
+        return cache[key]
+
     for text in args.variant or ["kind=fc+hog"]:
         config = parse_variant(text)
-        key = repr(config.descriptor)
         t0 = time.perf_counter()
-        if key not in cache:
-            descriptor = make_descriptor(config).fit(f_train)
-            x_train = descriptor.transform(f_train)[u_train]
-            cache[key] = (x_train, descriptor.transform(f_val)[u_val])
-        x_train, x_val = cache[key]
+        if config.descriptor.kind == "fc+hog":  # FC and box from "fc", HOG from "hog"
+            fc, hog = part(config, "fc"), part(config, "hog")
+            n_hog = config.descriptor.n_hog
+            x_train = np.concatenate([fc[0][:, :-4], hog[0][:, :n_hog], fc[0][:, -4:]], axis=1)
+            x_val = np.concatenate([fc[1][:, :-4], hog[1][:, :n_hog], fc[1][:, -4:]], axis=1)
+        else:
+            x_train, x_val = part(config, config.descriptor.kind)
         t_desc = time.perf_counter() - t0
         t0 = time.perf_counter()
         regressor = make_regressor(config).fit(

@@ -139,3 +139,12 @@ def test_unfitted_and_bad_settings_are_refused():
     nobody = FeatureSet.from_frames([FrameFeatures.empty()] * 3, (640, 480), 25.0)
     with pytest.raises(ValueError, match="person"):
         FrameDescriptor().fit(nobody)
+
+
+def test_fc_hog_is_the_fc_and_hog_descriptors_side_by_side():
+    features = random_features(seed=2)
+    small = {"n_fc": 12, "n_hog": 8, "codebook_rows": 500}
+    both = FrameDescriptor(kind="fc+hog", **small).fit(features).transform(features)
+    fc = FrameDescriptor(kind="fc", **small).fit(features).transform(features)
+    hog = FrameDescriptor(kind="hog", **small).fit(features).transform(features)
+    np.testing.assert_array_equal(both, np.concatenate([fc[:, :12], hog[:, :8], fc[:, 12:]], 1))

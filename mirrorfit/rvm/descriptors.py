@@ -220,10 +220,11 @@ class FrameDescriptor:
         frames = np.flatnonzero(features.has_person)
         if len(frames) == 0:
             raise ValueError("no frame with a person to learn the descriptor's codebooks from")
-        rng = np.random.default_rng(self.random_state)
         sizes = {"fc": self.n_fc, "hog": self.n_hog, "sil": self.n_sil}
         self.codebooks_ = {}
         for part in self.parts:
+            # Each part draws from its own stream: its codebook is the same whatever the kind.
+            rng = np.random.default_rng([self.random_state, list(sizes).index(part)])
             # Enough frames for codebook_rows rows, then the rows themselves sampled.
             per_frame = self._rows_per_frame(part, features, frames)
             n_frames = int(min(len(frames), np.ceil(2 * self.codebook_rows / max(per_frame, 1))))
