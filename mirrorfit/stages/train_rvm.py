@@ -196,7 +196,13 @@ def _train_skin(clips: list[Clip], usable: list[np.ndarray], config: TrainRVMCon
     with_skin = [(c, u) for c, u in zip(clips, usable, strict=True) if c.video is not None]
     if not with_skin:
         return None
-    from mirrorfit.describe.skin import SkinClassifier, sample_skin_pixels
+    try:
+        from mirrorfit.describe.skin import SkinClassifier, sample_skin_pixels
+    except ImportError:
+        raise ConfigError(
+            "--video/--skin-masks need the skin classifier (mirrorfit.describe.skin), "
+            "which this installation lacks"
+        ) from None
 
     rng = np.random.default_rng(config.seed)
     rgb_parts, label_parts = [], []
