@@ -14,6 +14,7 @@ BUILT: dict[str, str] = {
     "synth": "cli.synth",
     "simulate": "cli.simulate",
     "train-rvm": "cli.train_rvm",
+    "describe": "cli.describe",
 }
 
 
