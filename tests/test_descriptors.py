@@ -126,7 +126,7 @@ def test_descriptor_parts_box_and_determinism():
     np.testing.assert_allclose(box, [[125 / 640, 180 / 480, 50 / 480, 240 / 480]])
     restored = FrameDescriptor.from_arrays(a.to_arrays())
     np.testing.assert_array_equal(restored.transform(features), xa)
-    block = FrameDescriptor(kind="hog", n_hog=10, hog_mode="block").fit(features)
+    block = FrameDescriptor(kind="hog", n_hog=10, hog_mode="frame").fit(features)
     assert block.transform(features).shape == (30, 14)
 
 

@@ -26,7 +26,7 @@ class DescriptorConfig:
     fc_inner: float = 0.08  # innermost log-radius edge, fraction of R
     sc_inner: float = 0.125  # shape context radial range, in mean contour point distances
     sc_outer: float = 2.0
-    hog_mode: str = "frame"  # frame: a frame's whole 16x16x36 grid is quantised | block
+    hog_mode: str = "block"  # block: each block's 36 bins vote | frame: the whole 16x16x36 grid
     sil_box: bool = True  # the silhouette baseline also gets the 4 box values
     box_weight: float = 1.0  # scale of the box values against the unit-length histograms
     codebook_rows: int = 60000  # histograms at most (drawn at random) per codebook's k-means

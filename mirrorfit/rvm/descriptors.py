@@ -3,8 +3,12 @@
 - FC: each marker's 180-bin feature context, vector-quantised into a codebook of n_fc
   k-means centres; each marker votes into its `votes` nearest centres.
 - HOG: the 16 x 16 x 36 block histograms, quantised into n_hog centres (`hog_mode`
-  "frame": the whole 9216-value grid of a frame is one vector, which keeps the block layout
-  that makes it pose-specific; "block": each block's 36 bins vote, a bag of blocks).
+  "block", the default: each block's 36 bins vote, a bag of blocks; "frame": the whole
+  9216-value grid of a frame is one vector, which keeps the block layout but leaves a frame
+  only its `votes` nearest of n_hog frame prototypes). Measured on train-split clips
+  (benchmarks/tune_rvm.py, 5626 training frames, 2029 validation frames of two held-out
+  styles), HOG alone regressed better as blocks: 7.13 against 7.34 degrees mean angle error
+  (mean training pose: 7.75), and describes 4x faster.
 - Box: the silhouette's centre relative to the frame and its width and height relative
   to the frame height (4 values).
 - Silhouette: shape contexts of the contour samples, quantised into n_sil centres.
@@ -122,7 +126,7 @@ class FrameDescriptor:
         fc_inner: float = 0.08,
         sc_inner: float = 0.125,
         sc_outer: float = 2.0,
-        hog_mode: str = "frame",
+        hog_mode: str = "block",
         sil_box: bool = True,
         box_weight: float = 1.0,
         codebook_rows: int = 60_000,
