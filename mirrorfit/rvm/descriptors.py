@@ -7,8 +7,8 @@
   9216-value grid of a frame is one vector, which keeps the block layout but leaves a frame
   only its `votes` nearest of n_hog frame prototypes). Measured on train-split clips
   (benchmarks/tune_rvm.py, 5626 training frames, 2029 validation frames of two held-out
-  styles), HOG alone regressed better as blocks: 7.13 against 7.34 degrees mean angle error
-  (mean training pose: 7.75), and describes 4x faster.
+  styles, S = 1000), blocks regressed better: HOG alone 7.13 against 7.34 degrees mean
+  angle error, fc+hog 6.52 against 6.87 (mean training pose: 7.75), and describe 4x faster.
 - Box: the silhouette's centre relative to the frame and its width and height relative
   to the frame height (4 values).
 - Silhouette: shape contexts of the contour samples, quantised into n_sil centres.
