@@ -13,6 +13,7 @@ BUILT: dict[str, str] = {
     "motion": "cli.motion",
     "synth": "cli.synth",
     "simulate": "cli.simulate",
+    "train-rvm": "cli.train_rvm",
     "describe": "cli.describe",
     "calibrate": "cli.calibrate",
     "composite": "cli.composite",

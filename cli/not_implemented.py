@@ -5,7 +5,6 @@ import click
 from cli.common import fail
 
 PENDING = {
-    "train-rvm": "Train the RVM pose regressor.",
     "reconstruct": "Reconstruct a 3D pose per frame as BVH.",
     "simulate": "Simulate a garment on the posed body.",
     "evaluate": "Compare predicted and true poses.",
