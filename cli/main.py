@@ -9,7 +9,12 @@ from cli.not_implemented import PENDING, pending_command
 from mirrorfit import __version__
 
 # Subcommands built so far: name -> module with a `command`.
-BUILT: dict[str, str] = {"motion": "cli.motion", "synth": "cli.synth", "simulate": "cli.simulate"}
+BUILT: dict[str, str] = {
+    "motion": "cli.motion",
+    "synth": "cli.synth",
+    "simulate": "cli.simulate",
+    "evaluate": "cli.evaluate",
+}
 
 
 class MirrorfitGroup(click.Group):

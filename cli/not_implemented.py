@@ -13,7 +13,6 @@ PENDING = {
     "reconstruct": "Reconstruct a 3D pose per frame as BVH.",
     "simulate": "Simulate a garment on the posed body.",
     "composite": "Composite the rendered garment into the video.",
-    "evaluate": "Compare predicted and true poses.",
 }
 
 
