@@ -1,0 +1,1 @@
+"""Pose reconstruction from regressed pose vectors: decoding, rigid correction, gap filling."""

@@ -1,0 +1,47 @@
+"""`reconstruct` settings; defaults equal to configs/reconstruct.toml (a test keeps them equal)."""
+
+from dataclasses import dataclass, field
+
+from mirrorfit.errors import ConfigError
+
+
+@dataclass
+class RigidConfig:
+    """The rigid correction (paper 3.2): head, hands and feet moved onto their skin blobs."""
+
+    enabled: bool = True
+    gate: float = 0.15  # a blob farther than this share of the box height from a part is not it
+    huber: float = 0.02  # residuals beyond this share of the box height count less (robust fit)
+    min_matches: int = 1  # parts matched to blobs before a frame is moved at all
+    min_area: float = 0.0  # blobs smaller than this share of the box area are ignored
+    head_cm: float = 10.0  # the head's skin centre above the Head joint (skull base)
+    hand_cm: float = 8.0  # the hand's skin centre beyond the wrist
+    iterations: int = 10  # reweighting passes of the robust fit
+
+    def validate(self) -> None:
+        if not 0 < self.gate <= 1:
+            raise ConfigError(f"reconstruct.rigid.gate must be within (0, 1], got {self.gate}")
+        if not 0 < self.huber <= 1:
+            raise ConfigError(f"reconstruct.rigid.huber must be within (0, 1], got {self.huber}")
+        if self.min_matches < 1 or self.iterations < 1:
+            raise ConfigError("reconstruct.rigid.min_matches and iterations must be >= 1")
+        if self.min_area < 0 or self.head_cm < 0 or self.hand_cm < 0:
+            raise ConfigError("reconstruct.rigid: min_area, head_cm and hand_cm must be >= 0")
+
+
+@dataclass
+class ReconstructConfig:
+    chunk_frames: int = 256  # frames regressed by one matrix product
+    workers: int = 2  # threads computing per-frame features and skin blobs
+    read_ahead: int = 8  # decoded frames and masks queued ahead of the workers
+    rigid: RigidConfig = field(default_factory=RigidConfig)
+    seed: int = 0  # nothing is random; kept for the record
+
+    def validate(self) -> None:
+        if self.chunk_frames < 1:
+            raise ConfigError("reconstruct.chunk_frames must be >= 1")
+        if not 1 <= self.workers <= 64:
+            raise ConfigError(f"reconstruct.workers must be within 1..64, got {self.workers}")
+        if self.read_ahead < 1:
+            raise ConfigError("reconstruct.read_ahead must be >= 1")
+        self.rigid.validate()
