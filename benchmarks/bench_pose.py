@@ -153,14 +153,17 @@ def ensure_rendered(log: Log, clip: Clip, size: str, seed: int, frames: str | No
 
 
 def ensure_features(log: Log, clip: Clip) -> None:
+    """describe once per clip, in-process (174 interpreter starts would cost minutes)."""
     if clip.features.exists():
         return
-    run_logged(
-        log,
-        mf_command(
-            "describe", "--video", clip.video, "--masks", clip.masks, "--out", clip.features, "-q"
-        ),
+    from mirrorfit.stages import describe as describe_stage
+
+    log(
+        f"$ mirrorfit describe --video {clip.video} --masks {clip.masks} "
+        f"--out {clip.features} -q   # in-process"
     )
+    report = describe_stage.run(clip.video, clip.masks, clip.features)
+    log(f"  {report.n_frames} frames, {report.frames_per_second:.1f} frames/s")
 
 
 def n_frames_of(clip: Clip) -> int:
@@ -191,21 +194,39 @@ class Row:
 
 
 def train_model(log: Log, train: list[Clip], skin: list[Clip], out: Path, basis, descriptor):
-    args = []
-    for clip in train:
-        args += ["--features", clip.features, "--pose", clip.pose, "--camera", clip.camera]
-    for clip in skin:
-        args += ["--video", clip.video, "--skin-masks", clip.skin]
-    args += ["--descriptor", descriptor, "--basis", basis, "--out", out, "-q"]
-    wall, output = run_logged(log, mf_command("train-rvm", *args))
-    return wall, output
+    """train-rvm's stage in-process: the train clips' triples, plus a few short clips that
+    also carry a video and synth's skin/ masks for the skin classifier (the command line
+    wants a video for every clip or none; the stage takes them where given)."""
+    from mirrorfit.config import load_config
+    from mirrorfit.rvm.config import TrainRVMConfig
+    from mirrorfit.stages import train_rvm as stage
+
+    clips = [stage.Clip(c.features, c.pose, c.camera) for c in train]
+    clips += [stage.Clip(c.features, c.pose, c.camera, c.video, c.skin) for c in skin]
+    triples = " ".join(
+        f"--features {c.features} --pose {c.pose} --camera {c.camera}" for c in train[:2]
+    )
+    log(
+        f"$ mirrorfit train-rvm {triples} ... ({len(train)} train triples, then {len(skin)} "
+        f"skin triples with --video/--skin-masks) --descriptor {descriptor} --basis {basis} "
+        f"--out {out}   # in-process: mirrorfit.stages.train_rvm.run"
+    )
+    overrides = {"descriptor": {"kind": descriptor}, "regressor": {"n_basis": basis}}
+    config = load_config(TrainRVMConfig, None, overrides, "train_rvm")
+    result = stage.run(clips, out, config)
+    log(
+        f"  {result.n_trained} training frames, {result.n_relevant} of {result.n_basis} basis "
+        f"functions relevant, converged {result.converged}, skin {result.skin}; "
+        + ", ".join(f"{k} {v:.1f} s" for k, v in result.seconds.items())
+    )
+    return result
 
 
 def relevance_count(model_path: Path) -> int:
     from mirrorfit.io.rvm_model import load_pose_model
 
     model = load_pose_model(model_path)
-    return int(len(model.regressor.relevance_))
+    return int(model.regressor.relevance_vectors_.shape[0])
 
 
 def limb_pa_mpjpe(pred_bvh: Path, truth_bvh: Path) -> np.ndarray:
@@ -452,7 +473,8 @@ def main(argv=None) -> int:
             stamp = model.with_suffix(".train_s")
             row.train_s = float(stamp.read_text()) if stamp.exists() else None
         else:
-            row.train_s, _ = train_model(log, train, skin, model, basis, descriptor)
+            result = train_model(log, train, skin, model, basis, descriptor)
+            row.train_s = result.seconds["total"]
             model.with_suffix(".train_s").write_text(f"{row.train_s:.1f}\n")
         row.relevance_vectors = relevance_count(model)
         preds = args.out / "preds" / f"{descriptor}_{basis}"

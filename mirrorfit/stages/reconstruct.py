@@ -16,6 +16,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import imageio_ffmpeg
 import numpy as np
 
 from mirrorfit.body.bind import guess_unit_cm
@@ -24,7 +25,7 @@ from mirrorfit.io.bvh import write_bvh
 from mirrorfit.io.camera import Camera, read_camera
 from mirrorfit.io.features import FeatureSet, FrameFeatures, read_features
 from mirrorfit.io.masks import mask_indices, mask_name, read_mask
-from mirrorfit.io.video import read_frames, video_fps
+from mirrorfit.io.video import IMAGE_SUFFIXES, read_frames, video_fps
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.reconstruct.config import ReconstructConfig
 from mirrorfit.reconstruct.fill import frame_ranges, nearest_valid
@@ -184,6 +185,15 @@ def _skin_from_video(
     return features
 
 
+def _count_frames(video: Path) -> int:
+    if video.is_dir():
+        return sum(p.suffix.lower() in IMAGE_SUFFIXES for p in video.iterdir())
+    try:
+        return int(imageio_ffmpeg.count_frames_and_secs(str(video))[0])
+    except (OSError, RuntimeError) as exc:
+        raise InputError(video, f"not a readable video ({str(exc).splitlines()[0]})") from None
+
+
 def _check_camera(camera: Camera, frame_size: tuple[int, int], where: Path) -> None:
     if tuple(camera.image_size) != tuple(frame_size):
         raise InputError(
@@ -240,6 +250,12 @@ def run(
         _check_camera(cam, feature_set.frame_size, Path(camera))
         if getattr(model, "skin", None) is not None and feature_set.skin_offsets is None:
             feature_set = _skin_from_video(video, feature_set, model, config)
+        else:
+            n_video = _count_frames(video)
+            if n_video != feature_set.n_frames:
+                raise InputError(
+                    video, f"has {n_video} frames but the features {feature_set.n_frames}"
+                )
         for a in range(0, feature_set.n_frames, config.chunk_frames):
             track.add(model, feature_set.subset(slice(a, a + config.chunk_frames)))
             progress(track.n_frames, feature_set.n_frames, "reconstruct")
