@@ -13,6 +13,7 @@ BUILT: dict[str, str] = {
     "motion": "cli.motion",
     "synth": "cli.synth",
     "simulate": "cli.simulate",
+    "describe": "cli.describe",
     "evaluate": "cli.evaluate",
 }
 
