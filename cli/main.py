@@ -14,6 +14,8 @@ BUILT: dict[str, str] = {
     "synth": "cli.synth",
     "simulate": "cli.simulate",
     "describe": "cli.describe",
+    "train-rvm": "cli.train_rvm",
+    "reconstruct": "cli.reconstruct",
     "evaluate": "cli.evaluate",
 }
 
