@@ -417,9 +417,10 @@ def main(argv=None) -> int:
     parser.add_argument("--no-train-row", action="store_true")
     parser.add_argument(
         "--only",
-        choices=("all", "blazepose", "features"),
+        choices=("all", "blazepose", "features", "describe"),
         default="all",
-        help="blazepose: only its row; features: only render and describe",
+        help="blazepose: only its row; features: only render and describe; describe: only "
+        "describe the clips already rendered",
     )
     args = parser.parse_args(argv)
 
@@ -427,6 +428,11 @@ def main(argv=None) -> int:
     log(f"# bench_pose {' '.join(sys.argv[1:])}")
     train = split_clips(args.cache, "train", args.max_train_clips)
     report = split_clips(args.cache, "report", args.max_report_clips)
+    if args.only == "describe":
+        for clip in train + report:
+            if clip.rendered():
+                ensure_features(log, clip)
+        return 0
     if args.only == "blazepose":
         for clip in report:
             ensure_rendered(log, clip, args.size, args.seed)
