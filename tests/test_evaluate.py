@@ -124,6 +124,7 @@ def test_a_moved_turned_and_scaled_body_has_no_procrustes_error(truth, tmp_path)
     pred = data["predictions"][0]
     assert pred["pa_mpjpe_mm"] < 1e-3
     assert pred["mpjpe_mm"] > 50.0  # the turn and the size stay after root alignment
+    assert pred["root_error_mm"] > 800.0  # moved 80 cm, and scaled
     assert pred["joints"]["Hips"]["euler_deg"] == pytest.approx(40.0 / 3)
 
 

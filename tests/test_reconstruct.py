@@ -155,8 +155,17 @@ def test_wrong_format_model_or_features_is_one_error_and_no_output(trained, tmp_
     clip, out = trained["clip"], tmp_path / "x.bvh"
     line = one_error_line(
         invoke(
-            "reconstruct", "--video", clip / "video.mp4", "--rvm", trained["features"],
-            "--camera", clip / "camera.json", "--masks", clip / "masks", "--out", out,
+            "reconstruct",
+            "--video",
+            clip / "video.mp4",
+            "--rvm",
+            trained["features"],
+            "--camera",
+            clip / "camera.json",
+            "--masks",
+            clip / "masks",
+            "--out",
+            out,
         )  # fmt: skip
     )
     assert "features.npz" in line and "format" in line
@@ -180,8 +189,9 @@ def test_seg_without_the_segment_stage_or_two_sources_is_an_error(trained, tmp_p
     out = tmp_path / "x.bvh"
     clip = trained["clip"]
     line = one_error_line(
-        reconstruct(trained, out, source=("--masks", clip / "masks", "--features",
-                                          trained["features"]))  # fmt: skip
+        reconstruct(
+            trained, out, source=("--masks", clip / "masks", "--features", trained["features"])
+        )  # fmt: skip
     )
     assert "exactly one" in line
     try:
@@ -196,7 +206,8 @@ def test_a_model_trained_at_one_size_runs_at_another(trained, tmp_path):
     """The same motion rendered at 480x360 reconstructs through its own camera."""
     clip = tmp_path / "big"
     motion = trained["base"] / "wave.bvh"
-    assert invoke("synth", "--motion", motion, "--out", clip, "--size", "480x360", "-q").exit_code == 0
+    rendered = invoke("synth", "--motion", motion, "--out", clip, "--size", "480x360", "-q")
+    assert rendered.exit_code == 0, rendered.output
     out = tmp_path / "big.bvh"
     result = invoke(
         "reconstruct", "--video", clip / "video.mp4", "--rvm", trained["model"],

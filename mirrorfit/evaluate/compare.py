@@ -36,6 +36,7 @@ class PoseComparison:
     pa_mpjpe_mm: np.ndarray  # (K,) mean over frames, after a similarity Procrustes per frame
     mpjpe_frames_mm: np.ndarray  # (F,) mean over the K joints, per frame
     pa_mpjpe_frames_mm: np.ndarray  # (F,)
+    root_frames_mm: np.ndarray  # (F,) distance between the predicted and true root (hips)
 
     @property
     def mean_angular_deg(self) -> float:
@@ -53,6 +54,10 @@ class PoseComparison:
     @property
     def mean_pa_mpjpe_mm(self) -> float:
         return float(self.pa_mpjpe_frames_mm.mean())
+
+    @property
+    def mean_root_mm(self) -> float:
+        return float(self.root_frames_mm.mean())
 
 
 def _euler_error(truth: Motion, pred: Motion, jt: int, jp: int, rot_t, rot_p) -> np.ndarray:
@@ -133,4 +138,5 @@ def compare_motions(
         pa_mpjpe_mm=procrustes.mean(axis=0),
         mpjpe_frames_mm=root_aligned.mean(axis=1),
         pa_mpjpe_frames_mm=procrustes.mean(axis=1),
+        root_frames_mm=np.linalg.norm(root_p - root_t, axis=1),
     )

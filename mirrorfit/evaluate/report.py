@@ -49,6 +49,7 @@ def format_table(labels: list[str], comparisons: list[PoseComparison], n_frames:
         "mean geodesic (deg)",
         "MPJPE (mm)",
         "PA-MPJPE (mm)",
+        "root (mm)",
     ]
     rows = [
         [
@@ -57,6 +58,7 @@ def format_table(labels: list[str], comparisons: list[PoseComparison], n_frames:
             f"{c.mean_geodesic_deg:.2f}",
             f"{c.mean_mpjpe_mm:.1f}",
             f"{c.mean_pa_mpjpe_mm:.1f}",
+            f"{c.mean_root_mm:.1f}",
         ]
         for label, c in zip(labels, comparisons, strict=True)
     ]
@@ -73,6 +75,7 @@ def comparison_dict(label: str, path: str, comparison: PoseComparison) -> dict:
         "mean_geodesic_error_deg": c.mean_geodesic_deg,
         "mpjpe_mm": c.mean_mpjpe_mm,
         "pa_mpjpe_mm": c.mean_pa_mpjpe_mm,
+        "root_error_mm": c.mean_root_mm,
         "joints": {
             name: {
                 "euler_deg": float(c.euler_deg[i]),
