@@ -85,6 +85,39 @@ class _Track:
         return len(self.skin_xy)
 
 
+class _VideoStream:
+    """One pass over a video: its frame rate (None for a frame folder) and its RGB frames,
+    from a single ffmpeg start (each start costs a few tenths of a second)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.fps: float | None = None
+        if path.is_dir():
+            self._frames = read_frames(path)
+            return
+        try:
+            self._reader = imageio_ffmpeg.read_frames(str(path))
+            meta = next(self._reader)
+        except (OSError, RuntimeError, StopIteration) as exc:
+            raise InputError(path, f"not a readable video ({str(exc).splitlines()[0]})") from None
+        self.fps = float(meta.get("fps") or 0.0) or None
+        self._size = tuple(meta["size"])
+        self._frames = self._decoded()
+
+    def _decoded(self) -> Iterator[np.ndarray]:
+        width, height = self._size
+        try:
+            for raw in self._reader:
+                yield np.frombuffer(raw, dtype=np.uint8).reshape(height, width, 3)
+        except (OSError, RuntimeError) as exc:
+            raise InputError(self.path, f"video ended with an error ({exc})") from None
+        finally:
+            self._reader.close()
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return self._frames
+
+
 def _load_model(path: str | Path):
     from mirrorfit.io.rvm_model import load_pose_model
 
@@ -108,7 +141,7 @@ def _describe_config(model):
 
 
 def _stream_features(
-    video: Path, masks: Path, model, config: ReconstructConfig
+    video: _VideoStream, masks: Path, model, config: ReconstructConfig
 ) -> Iterator[tuple[FrameFeatures, tuple[int, int]]]:
     """Per-frame features (and the frame size) from the video and the mask folder, in order.
 
@@ -135,7 +168,7 @@ def _stream_features(
 
     pending: deque = deque()
     with ThreadPoolExecutor(config.workers, thread_name_prefix="reconstruct") as pool:
-        for index, rgb in enumerate(read_frames(video)):
+        for index, rgb in enumerate(video):
             pending.append(pool.submit(work, index, rgb))
             while len(pending) > config.read_ahead:
                 yield pending.popleft().result()
@@ -144,7 +177,7 @@ def _stream_features(
 
 
 def _skin_from_video(
-    video: Path, features: FeatureSet, model, config: ReconstructConfig
+    video: _VideoStream, features: FeatureSet, model, config: ReconstructConfig
 ) -> FeatureSet:
     """Features given without skin blobs: detect them in the video, inside each frame's box."""
     from mirrorfit.describe import detect_skin_blobs
@@ -164,7 +197,7 @@ def _skin_from_video(
     pending: deque = deque()
     n_video = 0
     with ThreadPoolExecutor(config.workers, thread_name_prefix="reconstruct") as pool:
-        for index, rgb in enumerate(read_frames(video)):
+        for index, rgb in enumerate(video):
             n_video += 1
             pending.append(pool.submit(work, index, rgb))
             while len(pending) > config.read_ahead:
@@ -176,7 +209,7 @@ def _skin_from_video(
             xy.append(blobs[0])
             area.append(blobs[1])
     if n_video != features.n_frames:
-        raise InputError(video, f"has {n_video} frames but the features {features.n_frames}")
+        raise InputError(video.path, f"has {n_video} frames but the features {features.n_frames}")
     features.skin_xy = np.concatenate(xy).astype(np.float32).reshape(-1, 2)
     features.skin_area = np.concatenate(area).astype(np.float32)
     features.skin_offsets = np.concatenate([[0], np.cumsum([len(a) for a in area])]).astype(
@@ -240,22 +273,24 @@ def run(
     cam = read_camera(camera)
     if not (video.is_file() or video.is_dir()):
         raise InputError(video, "no such video file or frame folder")
-    fps = video_fps(video)
+    fps = None
 
     track = _Track()
     if features is not None:
         feature_set = read_features(features)
-        if fps is None:
-            fps = feature_set.fps
         _check_camera(cam, feature_set.frame_size, Path(camera))
         if getattr(model, "skin", None) is not None and feature_set.skin_offsets is None:
-            feature_set = _skin_from_video(video, feature_set, model, config)
+            stream = _VideoStream(video)
+            fps = stream.fps
+            feature_set = _skin_from_video(stream, feature_set, model, config)
         else:
+            fps = video_fps(video)
             n_video = _count_frames(video)
             if n_video != feature_set.n_frames:
                 raise InputError(
                     video, f"has {n_video} frames but the features {feature_set.n_frames}"
                 )
+        fps = fps or feature_set.fps
         for a in range(0, feature_set.n_frames, config.chunk_frames):
             track.add(model, feature_set.subset(slice(a, a + config.chunk_frames)))
             progress(track.n_frames, feature_set.n_frames, "reconstruct")
@@ -269,7 +304,9 @@ def run(
             )
             chunk: list[FrameFeatures] = []
             frame_size = None
-            for frame, frame_size in _stream_features(video, folder, model, config):
+            stream = _VideoStream(video)
+            fps = stream.fps
+            for frame, frame_size in _stream_features(stream, folder, model, config):
                 chunk.append(frame)
                 if len(chunk) == config.chunk_frames:
                     track.add(model, FeatureSet.from_frames(chunk, frame_size, fps or 0.0))
