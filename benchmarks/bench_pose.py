@@ -78,8 +78,10 @@ def mf_command(*args) -> list[str]:
 
 def shown(args: list[str]) -> str:
     """A command as a person would type it (mirrorfit for the in-process entry point)."""
-    if args[:3] == [sys.executable, "-c", "from cli.main import main; main()"]:
-        args = ["mirrorfit", *args[3:]]
+    entry = [sys.executable, "-c", "from cli.main import main; main()"]
+    at = next((i for i in range(len(args)) if args[i : i + 3] == entry), None)
+    if at is not None:
+        args = [*args[:at], "mirrorfit", *args[at + 3 :]]
     return shlex.join(str(a) for a in args)
 
 
@@ -242,8 +244,10 @@ def limb_pa_mpjpe(pred_bvh: Path, truth_bvh: Path) -> np.ndarray:
     return pa_mpjpe(out[0], out[1]).mean(axis=1)
 
 
-def reconstruct_and_evaluate(log: Log, model: Path, clips: list[Clip], preds: Path, row: Row):
-    """Reconstruct each clip from its features, evaluate it; fill the row's figures."""
+def reconstruct_and_evaluate(
+    log: Log, model: Path, clips: list[Clip], preds: Path, row: Row, from_masks: bool = False
+):
+    """Reconstruct each clip from its features (or masks), evaluate it; fill the row's figures."""
     from mirrorfit.stages import evaluate as evaluate_stage
     from mirrorfit.stages import reconstruct as reconstruct_stage
 
@@ -413,14 +417,16 @@ def main(argv=None) -> int:
     parser.add_argument("--skin-frames", default="0:60", help="frames of each skin clip")
     parser.add_argument("--train-eval-clips", type=int, default=None, help="training-clip row")
     parser.add_argument("--seed1-clips", type=int, default=3, help="report clips at --seed 1")
+    parser.add_argument("--hd-clips", type=int, default=2, help="report clips at 1440x1080")
+    parser.add_argument("--hd-frames", default="0:150", help="frames of each 1440x1080 clip")
     parser.add_argument("--no-blazepose", action="store_true")
     parser.add_argument("--no-train-row", action="store_true")
     parser.add_argument(
         "--only",
-        choices=("all", "blazepose", "features", "describe"),
+        choices=("all", "blazepose", "features", "describe", "train"),
         default="all",
         help="blazepose: only its row; features: only render and describe; describe: only "
-        "describe the clips already rendered",
+        "describe the clips already rendered; train: only the rows' models",
     )
     args = parser.parse_args(argv)
 
@@ -446,6 +452,13 @@ def main(argv=None) -> int:
         for c in split_clips(args.cache, "train", args.skin_clips)
     ]
     seed1 = split_clips(args.cache, "report", args.seed1_clips, folder="report_seed1")
+    big = (
+        split_clips(args.cache, "report", args.hd_clips, folder="report_1440")
+        if args.hd_clips
+        else []
+    )
+    if args.only == "train":
+        report, seed1, big = [], [], []
     for clip in train + report:
         ensure_rendered(log, clip, args.size, args.seed)
     for clip in skin:
@@ -454,7 +467,9 @@ def main(argv=None) -> int:
             raise SystemExit(f"{clip.folder} has no skin/ masks: render it with a synth that does")
     for clip in seed1:
         ensure_rendered(log, clip, args.size, args.seed + 1)
-    for clip in train + report + seed1:
+    for clip in big:
+        ensure_rendered(log, clip, "1440x1080", args.seed, args.hd_frames)
+    for clip in train + report + skin + seed1:
         ensure_features(log, clip)
     train_frames = sum(n_frames_of(c) for c in train)
     log(f"# {len(train)} train clips ({train_frames} frames), {len(report)} report clips")
@@ -470,6 +485,13 @@ def main(argv=None) -> int:
         "machine. Commands: commands.log."
     )
     models = args.out / "models"
+    if args.only == "train":
+        for basis, descriptor in parse_rows(args.rows):
+            model = models / f"rvm_{descriptor}_{basis}.npz"
+            if not model.exists():
+                result = train_model(log, train, skin, model, basis, descriptor)
+                model.with_suffix(".train_s").write_text(f"{result.seconds['total']:.1f}\n")
+        return 0
     for basis, descriptor in parse_rows(args.rows):
         name = f"S={basis} {descriptor}"
         model = models / f"rvm_{descriptor}_{basis}.npz"
@@ -497,6 +519,13 @@ def main(argv=None) -> int:
             reconstruct_and_evaluate(log, model, seed1, args.out / "preds" / "seed1", other)
             other.relevance_vectors, other.train_s = row.relevance_vectors, row.train_s
             rows.append(other)
+            if big:
+                hd = Row("1440x1080 from masks (model of 720x540)", basis, descriptor, "report HD")
+                reconstruct_and_evaluate(
+                    log, model, big, args.out / "preds" / "hd", hd, from_masks=True
+                )
+                hd.relevance_vectors, hd.train_s = row.relevance_vectors, row.train_s
+                rows.append(hd)
             write_table(args.out / "bench_pose.md", rows, note)
     if not args.no_blazepose:
         rows.append(blazepose_row(log, report))
