@@ -192,6 +192,7 @@ class Row:
     train_frames: int | None = None
     reconstruct_fps: float | None = None
     detected: float | None = None
+    cpu_ms_per_frame: float | None = None
     per_clip: dict = field(default_factory=dict)
 
 
@@ -251,7 +252,7 @@ def reconstruct_and_evaluate(
     from mirrorfit.stages import evaluate as evaluate_stage
     from mirrorfit.stages import reconstruct as reconstruct_stage
 
-    angular, pa, pa_limbs, mp, frames, seconds = [], [], [], [], 0, 0.0
+    angular, pa, pa_limbs, mp, frames, seconds, cpu = [], [], [], [], 0, 0.0, 0.0
     for clip in clips:
         pred = preds / f"{clip.stem}.bvh"
         log(
@@ -260,6 +261,7 @@ def reconstruct_and_evaluate(
         )
         result = reconstruct_stage.run(clip.video, model, clip.camera, pred, features=clip.features)
         seconds += result.seconds["total"]
+        cpu += result.seconds["cpu"]
         if result.warning():
             log(f"  warning: {result.warning()}")
         log(f"$ mirrorfit evaluate --pred {pred} --truth {clip.pose}   # in-process")
@@ -278,7 +280,8 @@ def reconstruct_and_evaluate(
         }
         log(
             f"  {clip.stem}: {n} frames, {c.mean_angular_deg:.2f} deg, PA-MPJPE "
-            f"{c.mean_pa_mpjpe_mm:.1f} mm, {result.frames_per_second:.1f} frames/s"
+            f"{c.mean_pa_mpjpe_mm:.1f} mm, {result.frames_per_second:.1f} frames/s, "
+            f"{result.cpu_ms_per_frame:.1f} ms CPU per frame"
         )
     row.clips, row.frames = len(clips), frames
     row.mean_angular_deg = float(np.sum(angular) / frames)
@@ -286,17 +289,19 @@ def reconstruct_and_evaluate(
     row.pa_mpjpe_limbs_mm = float(np.sum(pa_limbs) / frames)
     row.mpjpe_mm = float(np.sum(mp) / frames)
     row.reconstruct_fps = frames / seconds if seconds > 0 else None
+    row.cpu_ms_per_frame = 1000.0 * cpu / max(frames, 1)
 
 
 # --- BlazePose --------------------------------------------------------------------
 
 
-def blazepose_landmarks(log: Log, clip: Clip) -> tuple[np.ndarray, float]:
-    """World landmarks (F, 33, 3) in metres (NaN where no pose was found), and frames/s."""
+def blazepose_landmarks(log: Log, clip: Clip) -> tuple[np.ndarray, float, float]:
+    """World landmarks (F, 33, 3) in metres (NaN where no pose was found), frames/s and CPU
+    seconds."""
     cached = clip.folder / "blazepose_world.npz"
     if cached.exists():
         with np.load(cached) as data:
-            return data["world"], float(data["fps"])
+            return data["world"], float(data["fps"]), float(data["cpu"])
     import mediapipe as mp
 
     from mirrorfit.io.video import read_frames
@@ -307,6 +312,7 @@ def blazepose_landmarks(log: Log, clip: Clip) -> tuple[np.ndarray, float]:
     )
     rows = []
     start = time.perf_counter()
+    cpu = time.process_time()
     with mp.solutions.pose.Pose(
         static_image_mode=False, model_complexity=1, smooth_landmarks=True
     ) as pose:
@@ -317,9 +323,10 @@ def blazepose_landmarks(log: Log, clip: Clip) -> tuple[np.ndarray, float]:
             else:
                 rows.append(np.array([[p.x, p.y, p.z] for p in found.landmark]))
     fps = len(rows) / (time.perf_counter() - start)
+    cpu = time.process_time() - cpu
     world = np.array(rows)
-    np.savez(cached, world=world, fps=fps)
-    return world, fps
+    np.savez(cached, world=world, fps=fps, cpu=cpu)
+    return world, fps, cpu
 
 
 def blazepose_row(log: Log, clips: list[Clip]) -> Row:
@@ -329,10 +336,11 @@ def blazepose_row(log: Log, clips: list[Clip]) -> Row:
 
     labels = [label for _, label in POSITION_ROLES]
     row = Row("BlazePose full (video mode)", None, "-", "report")
-    pa, pa_limbs, frames, detected, seconds = [], [], 0, 0, 0.0
+    pa, pa_limbs, frames, detected, seconds, cpu_total = [], [], 0, 0, 0.0, 0.0
     for clip in clips:
-        world, fps = blazepose_landmarks(log, clip)
+        world, fps, cpu = blazepose_landmarks(log, clip)
         seconds += len(world) / fps
+        cpu_total += cpu
         ours = (
             np.stack(
                 [world[:, list(MEDIAPIPE_JOINTS[label])].mean(axis=1) for label in labels], axis=1
@@ -356,6 +364,7 @@ def blazepose_row(log: Log, clips: list[Clip]) -> Row:
     row.pa_mpjpe_limbs_mm = float(np.sum(pa_limbs) / max(detected, 1))
     row.detected = detected / max(frames, 1)
     row.reconstruct_fps = frames / seconds if seconds > 0 else None
+    row.cpu_ms_per_frame = 1000.0 * cpu_total / max(frames, 1)
     return row
 
 
@@ -372,9 +381,9 @@ def write_table(path: Path, rows: list[Row], note: str) -> None:
     header = (
         "| row | S | descriptor | test clips (frames) | mean angular error (deg) | PA-MPJPE (mm) "
         "| PA-MPJPE 12 limb joints (mm) | MPJPE (mm) | relevance vectors | training (s) "
-        "| reconstruct (frames/s) |"
+        "| reconstruct (frames/s) | reconstruct CPU (ms/frame) |"
     )
-    lines = [header, "|" + "---|" * 11]
+    lines = [header, "|" + "---|" * 12]
     for r in rows:
         test = f"{r.test_set}: {r.clips} ({r.frames})"
         if r.detected is not None:
@@ -384,7 +393,7 @@ def write_table(path: Path, rows: list[Row], note: str) -> None:
             f"| {fmt(r.mean_angular_deg, '.2f')} | {fmt(r.pa_mpjpe_mm, '.1f')} "
             f"| {fmt(r.pa_mpjpe_limbs_mm, '.1f')} | {fmt(r.mpjpe_mm, '.1f')} "
             f"| {fmt(r.relevance_vectors, 'd')} | {fmt(r.train_s, '.0f')} "
-            f"| {fmt(r.reconstruct_fps, '.1f')} |"
+            f"| {fmt(r.reconstruct_fps, '.1f')} | {fmt(r.cpu_ms_per_frame, '.1f')} |"
         )
     path.write_text("\n".join(lines) + "\n\n" + note + "\n")
     path.with_name("rows.json").write_text(json.dumps([asdict(r) for r in rows], indent=1) + "\n")

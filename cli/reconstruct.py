@@ -51,6 +51,7 @@ def command(
     if not quiet:
         click.echo(
             f"wrote {out} ({result.n_frames} frames at {result.fps:g} fps; rigid correction "
-            f"moved {result.corrected}; {result.frames_per_second:.1f} frames/s)",
+            f"moved {result.corrected}; {result.frames_per_second:.1f} frames/s, "
+            f"{result.cpu_ms_per_frame:.1f} ms CPU per frame)",
             err=True,
         )

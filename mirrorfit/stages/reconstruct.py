@@ -8,6 +8,7 @@ ffmpeg's process, mask reading and per-frame features in a thread pool, so memor
 a chunk of features and a few values per frame.
 """
 
+import resource
 import tempfile
 import time
 from collections import deque
@@ -25,7 +26,7 @@ from mirrorfit.io.bvh import write_bvh
 from mirrorfit.io.camera import Camera, read_camera
 from mirrorfit.io.features import FeatureSet, FrameFeatures, read_features
 from mirrorfit.io.masks import mask_indices, mask_name, read_mask
-from mirrorfit.io.video import IMAGE_SUFFIXES, read_frames, video_fps
+from mirrorfit.io.video import IMAGE_SUFFIXES, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.reconstruct.config import ReconstructConfig
 from mirrorfit.reconstruct.fill import frame_ranges, nearest_valid
@@ -48,6 +49,11 @@ class ReconstructResult:
     def frames_per_second(self) -> float:
         total = self.seconds.get("total", 0.0)
         return self.n_frames / total if total > 0 else 0.0
+
+    @property
+    def cpu_ms_per_frame(self) -> float:
+        """CPU time per frame, all threads and ffmpeg included (wall time varies with load)."""
+        return 1000.0 * self.seconds.get("cpu", 0.0) / max(self.n_frames, 1)
 
     def warning(self) -> str | None:
         if not len(self.filled):
@@ -218,6 +224,12 @@ def _skin_from_video(
     return features
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds of this process (every thread) and of its finished children (ffmpeg)."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
 def _count_frames(video: Path) -> int:
     if video.is_dir():
         return sum(p.suffix.lower() in IMAGE_SUFFIXES for p in video.iterdir())
@@ -268,6 +280,7 @@ def run(
         raise ConfigError("give exactly one of --seg, --masks and --features")
     video, out = Path(video), Path(out)
     start = time.perf_counter()
+    cpu_start = _cpu_seconds()
     seconds: dict[str, float] = {}
     model = _load_model(rvm)
     cam = read_camera(camera)
@@ -284,7 +297,7 @@ def run(
             fps = stream.fps
             feature_set = _skin_from_video(stream, feature_set, model, config)
         else:
-            fps = video_fps(video)
+            fps = feature_set.fps  # describe read it from this video
             n_video = _count_frames(video)
             if n_video != feature_set.n_frames:
                 raise InputError(
@@ -324,6 +337,7 @@ def run(
     motion, filled, no_person, corrected = _poses(track, model, cam, 1.0 / fps, config, video)
     write_bvh(out, motion)
     seconds["total"] = time.perf_counter() - start
+    seconds["cpu"] = _cpu_seconds() - cpu_start
     return ReconstructResult(out, motion.n_frames, fps, filled, no_person, corrected, seconds)
 
 
