@@ -13,6 +13,8 @@ BUILT: dict[str, str] = {
     "motion": "cli.motion",
     "synth": "cli.synth",
     "simulate": "cli.simulate",
+    "train-seg": "cli.train_seg",
+    "segment": "cli.segment",
     "describe": "cli.describe",
     "train-rvm": "cli.train_rvm",
     "reconstruct": "cli.reconstruct",

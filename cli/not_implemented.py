@@ -6,8 +6,6 @@ from cli.common import fail
 
 PENDING = {
     "calibrate": "Calibrate a camera from a checkerboard video.",
-    "train-seg": "Learn segmentation lookup tables from masked frames.",
-    "segment": "Segment the person in every frame.",
     "simulate": "Simulate a garment on the posed body.",
     "composite": "Composite the rendered garment into the video.",
 }
