@@ -202,6 +202,18 @@ def test_seg_without_the_segment_stage_or_two_sources_is_an_error(trained, tmp_p
     assert not out.exists()
 
 
+def test_seg_model_gives_masks_through_the_segment_stage(trained, tmp_path):
+    pytest.importorskip("mirrorfit.stages.segment")
+    clip, seg = trained["clip"], tmp_path / "seg.npz"
+    result = invoke("train-seg", "--video", clip / "video.mp4", "--masks", clip / "masks",
+                    "--out", seg, "-q")  # fmt: skip
+    assert result.exit_code == 0, result.output
+    out = tmp_path / "seg.bvh"
+    result = reconstruct(trained, out, source=("--seg", seg))
+    assert result.exit_code == 0, result.output
+    assert read_bvh(out).n_frames == read_bvh(clip / "pose.bvh").n_frames
+
+
 def test_a_model_trained_at_one_size_runs_at_another(trained, tmp_path):
     """The same motion rendered at 480x360 reconstructs through its own camera."""
     clip = tmp_path / "big"
