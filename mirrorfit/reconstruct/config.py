@@ -14,8 +14,10 @@ class RigidConfig:
     huber: float = 0.02  # residuals beyond this share of the box height count less (robust fit)
     min_matches: int = 1  # parts matched to blobs before a frame is moved at all
     min_area: float = 0.0  # blobs smaller than this share of the box area are ignored
-    head_cm: float = 10.0  # the head's skin centre above the Head joint (skull base)
+    # Where each part's skin centre sits (measured on synth training clips' skin masks):
+    head_cm: float = 8.5  # the head's skin centre above the Head joint (skull base)
     hand_cm: float = 8.0  # the hand's skin centre beyond the wrist
+    foot_drop_cm: float = 3.4  # the foot's skin centre below the ankle-toes midpoint
     iterations: int = 10  # reweighting passes of the robust fit
 
     def validate(self) -> None:
@@ -25,8 +27,10 @@ class RigidConfig:
             raise ConfigError(f"reconstruct.rigid.huber must be within (0, 1], got {self.huber}")
         if self.min_matches < 1 or self.iterations < 1:
             raise ConfigError("reconstruct.rigid.min_matches and iterations must be >= 1")
-        if self.min_area < 0 or self.head_cm < 0 or self.hand_cm < 0:
-            raise ConfigError("reconstruct.rigid: min_area, head_cm and hand_cm must be >= 0")
+        if min(self.min_area, self.head_cm, self.hand_cm, self.foot_drop_cm) < 0:
+            raise ConfigError(
+                "reconstruct.rigid: min_area, head_cm, hand_cm and foot_drop_cm must be >= 0"
+            )
 
 
 @dataclass

@@ -23,11 +23,12 @@ _FAR = 1e12  # the cost of a pair beyond the gate
 
 @dataclass
 class SkinAnchors:
-    """Where each skin part's centre sits: world = pos[joint] + rot[joint] @ local."""
+    """Where each skin part's centre sits: pos[joint] + rot[joint] @ local + world."""
 
     parts: list[str]
     joints: np.ndarray  # (P,) joint index per part
     local: np.ndarray  # (P, 3) offset in the joint's frame, skeleton units
+    world: np.ndarray  # (P, 3) then an offset in the world frame, skeleton units
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -38,7 +39,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def skin_anchors(skeleton: Skeleton, unit_cm: float, config: RigidConfig) -> SkinAnchors:
     """The skin centres of the head, hands and feet the skeleton has (by role)."""
     roles = find_roles(skeleton)
-    parts, joints, local = [], [], []
+    parts, joints, local, world = [], [], [], []
     for part in SKIN_PART_ROLES:
         if part not in roles:
             continue
@@ -58,14 +59,22 @@ def skin_anchors(skeleton: Skeleton, unit_cm: float, config: RigidConfig) -> Ski
         parts.append(part)
         joints.append(j)
         local.append(offset)
-    return SkinAnchors(parts, np.array(joints, dtype=np.int64), np.array(local).reshape(-1, 3))
+        # The sole is below the foot's bones (BVH worlds are Y up).
+        drop = config.foot_drop_cm / unit_cm if part.startswith("foot") else 0.0
+        world.append([0.0, -drop, 0.0])
+    return SkinAnchors(
+        parts,
+        np.array(joints, dtype=np.int64),
+        np.array(local).reshape(-1, 3),
+        np.array(world).reshape(-1, 3),
+    )
 
 
 def anchor_points(anchors: SkinAnchors, world_pos: np.ndarray, world_rot: np.ndarray) -> np.ndarray:
     """(F, P, 3) world positions of the skin centres."""
     pos = world_pos[:, anchors.joints]
     rot = world_rot[:, anchors.joints]
-    return pos + np.einsum("fpij,pj->fpi", rot, anchors.local)
+    return pos + np.einsum("fpij,pj->fpi", rot, anchors.local) + anchors.world
 
 
 def assign_blobs(
