@@ -225,6 +225,71 @@ def train_model(log: Log, train: list[Clip], skin: list[Clip], out: Path, basis,
     return result
 
 
+def train_basis_sweep(
+    log: Log, clips: list[Clip], skin_from: Path, models: Path, kind: str, bases: list[int]
+) -> None:
+    """Models for several S on one descriptor kind: the descriptors (most of train-rvm's time)
+    are computed once, then one RVM per S; the skin classifier is the one in `skin_from`
+    (trained by train-rvm on the same skin clips with the same seed). Each model's training
+    time is the shared descriptor time plus its own RVM's."""
+    from mirrorfit.config import load_config, to_dict
+    from mirrorfit.io.bvh import read_bvh
+    from mirrorfit.io.camera import read_camera
+    from mirrorfit.io.features import read_features
+    from mirrorfit.io.rvm_model import load_pose_model, save_pose_model
+    from mirrorfit.rvm.config import TrainRVMConfig
+    from mirrorfit.rvm.model import PoseModel, make_descriptor, make_regressor
+    from mirrorfit.skeleton.model import Motion
+    from mirrorfit.skeleton.pose_vector import PoseEncoder
+    from mirrorfit.stages.train_rvm import concat_features
+
+    log(
+        f"# in-process: train-rvm's steps for --descriptor {kind} and --basis "
+        f"{', '.join(map(str, bases))} over the same {len(clips)} triples, descriptors once"
+    )
+    start = time.perf_counter()
+    config = load_config(TrainRVMConfig, None, {"descriptor": {"kind": kind}}, "train_rvm")
+    feats = [read_features(c.features) for c in clips]
+    motions = [read_bvh(c.pose) for c in clips]
+    cameras = [read_camera(c.camera) for c in clips]
+    usable = [f.has_person & np.all(f.box[:, 2:] > 0, axis=1) for f in feats]
+    skeleton = motions[0].skeleton
+    values = np.concatenate([m.values[u] for m, u in zip(motions, usable, strict=True)])
+    encoder = PoseEncoder(root=config.pose_root or None, camera_relative=config.camera_relative)
+    encoder.fit(Motion(skeleton, values, motions[0].frame_time))
+    targets = np.concatenate(
+        [
+            encoder.encode(Motion(skeleton, m.values[u], m.frame_time), cam, f.box[u])
+            for m, cam, f, u in zip(motions, cameras, feats, usable, strict=True)
+        ]
+    )
+    features = concat_features(feats)
+    usable_all = np.concatenate(usable)
+    features.has_person = features.has_person & usable_all
+    describe_config = feats[0].config
+    del feats
+    descriptor = make_descriptor(config).fit(features)
+    x = descriptor.transform(features)[usable_all]
+    del features
+    shared = time.perf_counter() - start
+    log(f"  descriptors of {len(x)} frames: {shared:.1f} s")
+    skin = load_pose_model(skin_from).skin
+    for basis in bases:
+        t0 = time.perf_counter()
+        overrides = {"descriptor": {"kind": kind}, "regressor": {"n_basis": basis}}
+        config = load_config(TrainRVMConfig, None, overrides, "train_rvm")
+        regressor = make_regressor(config).fit(x, targets)
+        out = models / f"rvm_{kind}_{basis}.npz"
+        save_pose_model(out, PoseModel(descriptor, regressor, encoder, skin, describe_config),
+                        to_dict(config))  # fmt: skip
+        own = time.perf_counter() - t0
+        out.with_suffix(".train_s").write_text(f"{shared + own:.1f}\n")
+        log(
+            f"  {out}: S={basis}, {regressor.n_relevant_} relevant, RVM {own:.1f} s, "
+            f"converged {regressor.converged_}"
+        )
+
+
 def relevance_count(model_path: Path) -> int:
     from mirrorfit.io.rvm_model import load_pose_model
 
@@ -432,10 +497,11 @@ def main(argv=None) -> int:
     parser.add_argument("--no-train-row", action="store_true")
     parser.add_argument(
         "--only",
-        choices=("all", "blazepose", "features", "describe", "train"),
+        choices=("all", "blazepose", "features", "describe", "train", "sweep"),
         default="all",
         help="blazepose: only its row; features: only render and describe; describe: only "
-        "describe the clips already rendered; train: only the rows' models",
+        "describe the clips already rendered; train: only the rows' models; sweep: the rows' "
+        "models of one descriptor, its descriptors computed once",
     )
     args = parser.parse_args(argv)
 
@@ -466,7 +532,7 @@ def main(argv=None) -> int:
         if args.hd_clips
         else []
     )
-    if args.only == "train":
+    if args.only in ("train", "sweep"):
         report, seed1, big = [], [], []
     for clip in train + report:
         ensure_rendered(log, clip, args.size, args.seed)
@@ -494,6 +560,15 @@ def main(argv=None) -> int:
         "machine. Commands: commands.log."
     )
     models = args.out / "models"
+    if args.only == "sweep":
+        wanted = parse_rows(args.rows)
+        kinds = {d for _, d in wanted}
+        if len(kinds) != 1:
+            raise SystemExit("--only sweep: --rows must share one descriptor")
+        kind = kinds.pop()
+        skin_from = models / f"rvm_{kind}_1500.npz"
+        train_basis_sweep(log, train + skin, skin_from, models, kind, [b for b, _ in wanted])
+        return 0
     if args.only == "train":
         for basis, descriptor in parse_rows(args.rows):
             model = models / f"rvm_{descriptor}_{basis}.npz"
