@@ -17,6 +17,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import imageio_ffmpeg
 import numpy as np
 
@@ -164,7 +165,7 @@ def _stream_features(
         size = (rgb.shape[1], rgb.shape[0])
         if index not in have:
             return FrameFeatures.empty(with_skin=skin is not None), size
-        mask = read_mask(masks / mask_name(index))
+        mask = _read_mask(masks / mask_name(index))
         if mask.shape != rgb.shape[:2]:
             raise InputError(
                 masks / mask_name(index),
@@ -228,6 +229,15 @@ def _cpu_seconds() -> float:
     """CPU seconds of this process (every thread) and of its finished children (ffmpeg)."""
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     return time.process_time() + children.ru_utime + children.ru_stime
+
+
+def _read_mask(path: Path) -> np.ndarray:
+    """read_mask's 0/255 mask (above 127 = person), thresholded by OpenCV in one pass
+    (about half of numpy's cost at 1440x1080, where mask reading is a large share)."""
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        return read_mask(path)  # its error names the problem
+    return cv2.threshold(image, 127, 255, cv2.THRESH_BINARY)[1]
 
 
 def _count_frames(video: Path) -> int:
