@@ -313,48 +313,71 @@ def limb_pa_mpjpe(pred_bvh: Path, truth_bvh: Path) -> np.ndarray:
 def reconstruct_and_evaluate(
     log: Log, model: Path, clips: list[Clip], preds: Path, row: Row, from_masks: bool = False
 ):
-    """Reconstruct each clip from its features (or masks), evaluate it; fill the row's figures."""
+    """Reconstruct each clip from its features (or masks), evaluate it; fill the row's figures.
+
+    Each clip's figures are kept beside its prediction (STEM.json) and reused while they are
+    newer than the model, so a rerun that assembles the table repeats no work."""
     from mirrorfit.stages import evaluate as evaluate_stage
     from mirrorfit.stages import reconstruct as reconstruct_stage
 
-    angular, pa, pa_limbs, mp, frames, seconds, cpu = [], [], [], [], 0, 0.0, 0.0
+    totals = {"angular": 0.0, "pa": 0.0, "pa_limbs": 0.0, "mpjpe": 0.0, "seconds": 0.0, "cpu": 0.0}
+    frames = 0
     for clip in clips:
         pred = preds / f"{clip.stem}.bvh"
+        figures_path = pred.with_suffix(".json")
+        if figures_path.exists() and figures_path.stat().st_mtime > model.stat().st_mtime:
+            figures = json.loads(figures_path.read_text())
+        else:
+            source = ("masks", clip.masks) if from_masks else ("features", clip.features)
+            log(
+                f"$ mirrorfit reconstruct --video {clip.video} --rvm {model} --camera "
+                f"{clip.camera} --{source[0]} {source[1]} --out {pred} -q   # in-process"
+            )
+            result = reconstruct_stage.run(
+                clip.video, model, clip.camera, pred, **{source[0]: source[1]}
+            )
+            if result.warning():
+                log(f"  warning: {result.warning()}")
+            log(f"$ mirrorfit evaluate --pred {pred} --truth {clip.pose}   # in-process")
+            c = evaluate_stage.run([pred], clip.pose).comparisons[0]
+            figures = {
+                "frames": result.n_frames,
+                "angular": c.mean_angular_deg,
+                "pa": c.mean_pa_mpjpe_mm,
+                "pa_limbs": float(limb_pa_mpjpe(pred, clip.pose).mean()),
+                "mpjpe": c.mean_mpjpe_mm,
+                "root_mm": c.mean_root_mm,
+                "seconds": result.seconds["total"],
+                "cpu": result.seconds["cpu"],
+                "rigid_moved": result.corrected,
+                "filled": len(result.filled),
+            }
+            figures_path.write_text(json.dumps(figures) + "\n")
+        n = figures["frames"]
         log(
-            f"$ mirrorfit reconstruct --video {clip.video} --rvm {model} --camera {clip.camera} "
-            f"--features {clip.features} --out {pred} -q   # in-process"
+            f"  {clip.stem}: {n} frames, {figures['angular']:.2f} deg, PA-MPJPE "
+            f"{figures['pa']:.1f} mm, root {figures['root_mm']:.0f} mm, "
+            f"{n / figures['seconds']:.1f} frames/s, "
+            f"{1000 * figures['cpu'] / n:.1f} ms CPU per frame"
         )
-        result = reconstruct_stage.run(clip.video, model, clip.camera, pred, features=clip.features)
-        seconds += result.seconds["total"]
-        cpu += result.seconds["cpu"]
-        if result.warning():
-            log(f"  warning: {result.warning()}")
-        log(f"$ mirrorfit evaluate --pred {pred} --truth {clip.pose}   # in-process")
-        ev = evaluate_stage.run([pred], clip.pose)
-        c = ev.comparisons[0]
-        n = ev.n_frames
-        angular.append(c.mean_angular_deg * n)
-        pa.append(c.mean_pa_mpjpe_mm * n)
-        mp.append(c.mean_mpjpe_mm * n)
-        pa_limbs.append(limb_pa_mpjpe(pred, clip.pose).sum())
+        for key in ("angular", "pa", "pa_limbs", "mpjpe"):
+            totals[key] += figures[key] * n
+        totals["seconds"] += figures["seconds"]
+        totals["cpu"] += figures["cpu"]
         frames += n
         row.per_clip[clip.stem] = {
             "frames": n,
-            "mean_angular_deg": round(c.mean_angular_deg, 3),
-            "pa_mpjpe_mm": round(c.mean_pa_mpjpe_mm, 2),
+            "mean_angular_deg": round(figures["angular"], 3),
+            "pa_mpjpe_mm": round(figures["pa"], 2),
+            "root_mm": round(figures["root_mm"], 1),
         }
-        log(
-            f"  {clip.stem}: {n} frames, {c.mean_angular_deg:.2f} deg, PA-MPJPE "
-            f"{c.mean_pa_mpjpe_mm:.1f} mm, {result.frames_per_second:.1f} frames/s, "
-            f"{result.cpu_ms_per_frame:.1f} ms CPU per frame"
-        )
     row.clips, row.frames = len(clips), frames
-    row.mean_angular_deg = float(np.sum(angular) / frames)
-    row.pa_mpjpe_mm = float(np.sum(pa) / frames)
-    row.pa_mpjpe_limbs_mm = float(np.sum(pa_limbs) / frames)
-    row.mpjpe_mm = float(np.sum(mp) / frames)
-    row.reconstruct_fps = frames / seconds if seconds > 0 else None
-    row.cpu_ms_per_frame = 1000.0 * cpu / max(frames, 1)
+    row.mean_angular_deg = totals["angular"] / frames
+    row.pa_mpjpe_mm = totals["pa"] / frames
+    row.pa_mpjpe_limbs_mm = totals["pa_limbs"] / frames
+    row.mpjpe_mm = totals["mpjpe"] / frames
+    row.reconstruct_fps = frames / totals["seconds"] if totals["seconds"] > 0 else None
+    row.cpu_ms_per_frame = 1000.0 * totals["cpu"] / max(frames, 1)
 
 
 # --- BlazePose --------------------------------------------------------------------
@@ -495,6 +518,7 @@ def main(argv=None) -> int:
     parser.add_argument("--hd-frames", default="0:150", help="frames of each 1440x1080 clip")
     parser.add_argument("--no-blazepose", action="store_true")
     parser.add_argument("--no-train-row", action="store_true")
+    parser.add_argument("--no-train", action="store_true", help="skip rows without a model")
     parser.add_argument(
         "--only",
         choices=("all", "blazepose", "features", "describe", "train", "sweep"),
@@ -580,6 +604,9 @@ def main(argv=None) -> int:
         name = f"S={basis} {descriptor}"
         model = models / f"rvm_{descriptor}_{basis}.npz"
         row = Row(name, basis, descriptor, "report", train_frames=train_frames)
+        if not model.exists() and args.no_train:
+            log(f"# {model} missing: row {name} left out (--no-train)")
+            continue
         if model.exists():
             log(f"# {model} exists: training not repeated (time from its log entry)")
             stamp = model.with_suffix(".train_s")
