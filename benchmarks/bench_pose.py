@@ -576,12 +576,19 @@ def main(argv=None) -> int:
         return 0
 
     rows: list[Row] = []
+    skin_frames = sum(n_frames_of(c) for c in skin)
     note = (
         f"Synth clips {args.size}, seed {args.seed}: trained on {len(train)} `train` clips "
-        f"({train_frames} frames), tested on {len(report)} `report` clips. Angular error: mean "
-        "absolute wrapped Euler-angle error over the regressed joints; PA-MPJPE over the limb "
-        "joints and head after a similarity Procrustes per frame. Timings on a shared 2-core "
-        "machine. Commands: commands.log."
+        f"({train_frames} frames) and {len(skin)} short clips of `train` motions with synth's "
+        f"skin/ masks for the skin classifier ({skin_frames} frames); tested on {len(report)} "
+        "`report` clips. Angular error: mean absolute wrapped Euler-angle error over the "
+        "regressed joints; PA-MPJPE over the limb joints and head after a similarity Procrustes "
+        "per frame (BlazePose: its ears' midpoint stands for the head; the 12-limb-joint column "
+        "leaves the head out for everyone). Reconstruct from cached features (skin blobs "
+        "detected in the decoded video), except the 1440x1080 row (from masks, decoding "
+        "included). Wall-clock frames/s on a shared 2-core machine under heavy load (load "
+        "average 20-30), so CPU ms per frame (all threads and ffmpeg) is the steadier figure. "
+        "Commands: commands.log."
     )
     models = args.out / "models"
     if args.only == "sweep":
