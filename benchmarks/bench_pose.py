@@ -586,8 +586,9 @@ def main(argv=None) -> int:
         "per frame (BlazePose: its ears' midpoint stands for the head; the 12-limb-joint column "
         "leaves the head out for everyone). Reconstruct from cached features (skin blobs "
         "detected in the decoded video), except the 1440x1080 row (from masks, decoding "
-        "included). Wall-clock frames/s on a shared 2-core machine under heavy load (load "
-        "average 20-30), so CPU ms per frame (all threads and ffmpeg) is the steadier figure. "
+        "included). Wall-clock frames/s on the shared 2-core machine while other jobs ran (its "
+        "load average went from 4 to 30 over the run), so CPU ms per frame (all threads and "
+        "ffmpeg) is the steadier figure. "
         "Commands: commands.log."
     )
     models = args.out / "models"
