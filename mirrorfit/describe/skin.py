@@ -200,10 +200,13 @@ def sample_skin_pixels(
 class SkinConfig:
     """Where and how skin blobs are looked for (describe's [skin] table)."""
 
-    work_height_px: int = 320  # the person's box is scaled to at most this height first
+    work_height_px: int = 320  # every k-th pixel of the box is looked at, k: at most this tall
     dilate_fraction: float = 0.03  # the person mask grows by this share of the box height
     open_px: int = 1  # opening radius at the working scale (drops speckle)
     min_area_fraction: float = 0.002  # of the person's area: smaller blobs are dropped
+    # Blobs mostly outside the (undilated) mask are the room's skin-like colours caught in
+    # the dilated ring; a head the mask missed in part still lies mostly inside.
+    min_inside_fraction: float = 0.5
     max_blobs: int = 8  # the largest ones are kept (head, hands, feet and spares)
 
     def validate(self) -> None:
@@ -213,6 +216,8 @@ class SkinConfig:
             raise ConfigError("skin.dilate_fraction must be within 0..0.5, open_px >= 0")
         if not 0 <= self.min_area_fraction < 1 or self.max_blobs < 1:
             raise ConfigError("skin.min_area_fraction must be within [0, 1), max_blobs >= 1")
+        if not 0 <= self.min_inside_fraction <= 1:
+            raise ConfigError("skin.min_inside_fraction must be within [0, 1]")
 
 
 def detect_skin_blobs(
@@ -243,35 +248,52 @@ def detect_skin_blobs(
     cx1, cy1 = min(width, x0 + bw + pad), min(height, y0 + bh + pad)
     rgb = frame_rgb[cy0:cy1, cx0:cx1]
     person = mask[cy0:cy1, cx0:cx1]
-    # Shrink by a whole factor (OpenCV's fast area-averaging path) to at most work_height_px.
+    # Every factor-th pixel, to at most work_height_px rows: skin regions are large, and
+    # striding costs nothing where averaging would cost more than the classification.
     factor = max(1, -(-(cy1 - cy0) // config.work_height_px))
     if factor > 1:
-        cy1 = cy0 + (cy1 - cy0) // factor * factor
-        cx1 = cx0 + max(factor, (cx1 - cx0) // factor * factor)
-        rgb = frame_rgb[cy0:cy1, cx0:cx1]
-        person = mask[cy0:cy1, cx0:cx1]
-        rgb = cv2.resize(rgb, None, fx=1 / factor, fy=1 / factor, interpolation=cv2.INTER_AREA)
-        person = cv2.resize(
-            person, None, fx=1 / factor, fy=1 / factor, interpolation=cv2.INTER_AREA
-        )
-        person = np.where(person >= 128, np.uint8(255), np.uint8(0))
+        rgb = rgb[factor // 2 :: factor, factor // 2 :: factor]
+        person = np.ascontiguousarray(person[factor // 2 :: factor, factor // 2 :: factor])
     scale = 1.0 / factor
     person_area = cv2.countNonZero(person)
     if person_area == 0:
         return empty
     grow = round(config.dilate_fraction * bh * scale)
+    near = person
     if grow > 0:
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))
-        person = cv2.dilate(person, kernel)
+        near = cv2.dilate(person, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8))
     skin = classifier.skin_table()[_bin_index(rgb, classifier.bins)]
-    skin = cv2.bitwise_and(skin, person)
+    skin = cv2.bitwise_and(skin, near)
     if config.open_px:
         k = 2 * config.open_px + 1
         skin = cv2.morphologyEx(skin, cv2.MORPH_OPEN, np.ones((k, k), np.uint8))
-    n, _, stats, centroids = cv2.connectedComponentsWithStats(skin, connectivity=8)
+    min_area = max(1.0, config.min_area_fraction * person_area)
+    area, xy = _blobs(skin, person, min_area, config.min_inside_fraction, second_chance=True)
+    order = np.argsort(-area, kind="stable")[: config.max_blobs]
+    # Centroids back to frame pixels: working pixel j is frame pixel j * factor + factor // 2.
+    xy = xy[order] * factor + factor // 2 + np.array([cx0, cy0])
+    return xy.astype(np.float32), (area[order] / scale**2).astype(np.float32)
+
+
+def _blobs(
+    skin: np.ndarray, person: np.ndarray, min_area: float, min_inside: float, second_chance: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """(areas (k,), centroids (k, 2)) of the skin components big enough and mostly inside
+    `person`. A component mostly outside it (a skin part joined to the room's skin-like
+    colours in the dilated ring) gets a second chance as its part inside `person` alone."""
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats(skin, connectivity=8)
     area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
-    keep = np.flatnonzero(area >= max(1.0, config.min_area_fraction * person_area))
-    keep = keep[np.argsort(-area[keep], kind="stable")][: config.max_blobs]
-    # Centroids back to frame pixels: a working pixel j covers frame [j, j + 1) / scale.
-    xy = (centroids[1:][keep] + 0.5) / scale - 0.5 + np.array([cx0, cy0])
-    return xy.astype(np.float32), (area[keep] / scale**2).astype(np.float32)
+    inside = np.bincount(labels[person > 0], minlength=n)[1:]
+    big = area >= min_area
+    mostly_inside = inside >= min_inside * area
+    keep = big & mostly_inside
+    areas, xys = [area[keep]], [centroids[1:][keep]]
+    retry = np.flatnonzero(big & ~mostly_inside & (inside >= min_area)) + 1
+    if second_chance and len(retry):
+        part = np.isin(labels, retry) & (person > 0)
+        more_area, more_xy = _blobs(
+            part.view(np.uint8), person, min_area, min_inside, second_chance=False
+        )
+        areas.append(more_area)
+        xys.append(more_xy)
+    return np.concatenate(areas), np.concatenate(xys).reshape(-1, 2)
