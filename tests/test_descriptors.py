@@ -126,7 +126,7 @@ def test_descriptor_parts_box_and_determinism():
     np.testing.assert_allclose(box, [[125 / 640, 180 / 480, 50 / 480, 240 / 480]])
     restored = FrameDescriptor.from_arrays(a.to_arrays())
     np.testing.assert_array_equal(restored.transform(features), xa)
-    block = FrameDescriptor(kind="hog", n_hog=10, hog_mode="block").fit(features)
+    block = FrameDescriptor(kind="hog", n_hog=10, hog_mode="frame").fit(features)
     assert block.transform(features).shape == (30, 14)
 
 
@@ -139,3 +139,12 @@ def test_unfitted_and_bad_settings_are_refused():
     nobody = FeatureSet.from_frames([FrameFeatures.empty()] * 3, (640, 480), 25.0)
     with pytest.raises(ValueError, match="person"):
         FrameDescriptor().fit(nobody)
+
+
+def test_fc_hog_is_the_fc_and_hog_descriptors_side_by_side():
+    features = random_features(seed=2)
+    small = {"n_fc": 12, "n_hog": 8, "codebook_rows": 500}
+    both = FrameDescriptor(kind="fc+hog", **small).fit(features).transform(features)
+    fc = FrameDescriptor(kind="fc", **small).fit(features).transform(features)
+    hog = FrameDescriptor(kind="hog", **small).fit(features).transform(features)
+    np.testing.assert_array_equal(both, np.concatenate([fc[:, :12], hog[:, :8], fc[:, 12:]], 1))

@@ -3,8 +3,12 @@
 - FC: each marker's 180-bin feature context, vector-quantised into a codebook of n_fc
   k-means centres; each marker votes into its `votes` nearest centres.
 - HOG: the 16 x 16 x 36 block histograms, quantised into n_hog centres (`hog_mode`
-  "frame": the whole 9216-value grid of a frame is one vector, which keeps the block layout
-  that makes it pose-specific; "block": each block's 36 bins vote, a bag of blocks).
+  "block", the default: each block's 36 bins vote, a bag of blocks; "frame": the whole
+  9216-value grid of a frame is one vector, which keeps the block layout but leaves a frame
+  only its `votes` nearest of n_hog frame prototypes). Measured on train-split clips
+  (benchmarks/tune_rvm.py, 5626 training frames, 2029 validation frames of two held-out
+  styles), HOG alone regressed better as blocks: 7.13 against 7.34 degrees mean angle error
+  (mean training pose: 7.75), and describes 4x faster.
 - Box: the silhouette's centre relative to the frame and its width and height relative
   to the frame height (4 values).
 - Silhouette: shape contexts of the contour samples, quantised into n_sil centres.
@@ -103,7 +107,9 @@ class FrameDescriptor:
     hog_mode: "frame" or "block" (see the module doc); box_weight: scale of the 4 box values
     against the unit-length histogram parts; codebook_rows: histograms (markers, blocks,
     contour points; or frames for hog_mode "frame") at most that a codebook is learnt from,
-    drawn at random; kmeans_iter: Lloyd iterations; random_state: seed.
+    drawn at random; codebook_frames: frames at most they are drawn from (bounds the memory
+    of the whole-frame HOG codebook: 9216 values a frame); kmeans_iter: Lloyd iterations;
+    random_state: seed.
 
     After `fit`: codebooks_ (dict part -> Codebook), n_features_.
     """
@@ -120,10 +126,11 @@ class FrameDescriptor:
         fc_inner: float = 0.08,
         sc_inner: float = 0.125,
         sc_outer: float = 2.0,
-        hog_mode: str = "frame",
+        hog_mode: str = "block",
         sil_box: bool = True,
         box_weight: float = 1.0,
         codebook_rows: int = 60_000,
+        codebook_frames: int = 10_000,
         kmeans_iter: int = 30,
         random_state: int = 0,
     ):
@@ -140,13 +147,14 @@ class FrameDescriptor:
         self.sil_box = sil_box
         self.box_weight = box_weight
         self.codebook_rows = codebook_rows
+        self.codebook_frames = codebook_frames
         self.kmeans_iter = kmeans_iter
         self.random_state = random_state
 
     PARAMS = (
         "kind", "n_fc", "n_hog", "n_sil", "votes", "fc_radius", "fc_inner", "sc_inner",
-        "sc_outer", "hog_mode", "sil_box", "box_weight", "codebook_rows", "kmeans_iter",
-        "random_state",
+        "sc_outer", "hog_mode", "sil_box", "box_weight", "codebook_rows", "codebook_frames",
+        "kmeans_iter", "random_state",
     )  # fmt: skip
 
     def get_params(self) -> dict:
@@ -199,7 +207,8 @@ class FrameDescriptor:
     def _hog_rows(self, features: FeatureSet, frames: np.ndarray):
         hog = features.hog[frames].astype(np.float64)
         if self.hog_mode == "frame":
-            return _l2_rows(hog.reshape(len(frames), -1)), np.arange(len(frames))
+            rows = _l2_rows(hog.reshape(len(frames), -1)).astype(np.float32)
+            return rows, np.arange(len(frames))
         blocks = hog.reshape(-1, hog.shape[-1])
         return blocks, np.repeat(np.arange(len(frames)), hog.shape[1] * hog.shape[2])
 
@@ -215,13 +224,15 @@ class FrameDescriptor:
         frames = np.flatnonzero(features.has_person)
         if len(frames) == 0:
             raise ValueError("no frame with a person to learn the descriptor's codebooks from")
-        rng = np.random.default_rng(self.random_state)
         sizes = {"fc": self.n_fc, "hog": self.n_hog, "sil": self.n_sil}
         self.codebooks_ = {}
         for part in self.parts:
+            # Each part draws from its own stream: its codebook is the same whatever the kind.
+            rng = np.random.default_rng([self.random_state, list(sizes).index(part)])
             # Enough frames for codebook_rows rows, then the rows themselves sampled.
             per_frame = self._rows_per_frame(part, features, frames)
             n_frames = int(min(len(frames), np.ceil(2 * self.codebook_rows / max(per_frame, 1))))
+            n_frames = min(n_frames, self.codebook_frames)
             chosen = np.sort(rng.choice(frames, n_frames, replace=False))
             rows = np.concatenate(
                 [
