@@ -17,6 +17,7 @@ from mirrorfit.io.bvh import write_bvh
 from mirrorfit.io.video import VideoWriter, read_frames
 from mirrorfit.segment.config import SegmentConfig, TablesConfig
 from mirrorfit.segment.model import load_model
+from mirrorfit.segment.segmenter import Segmenter
 from mirrorfit.segment.tables import NotFittedError, SegmentationTables
 from mirrorfit.skeleton.procedural import generate
 
@@ -271,3 +272,57 @@ def test_video_frames_stream(clip):
     # The fixture's video is what the tests above read: it decodes to 320x240 RGB.
     frame = next(iter(read_frames(clip / "video.mp4")))
     assert frame.shape == (240, 320, 3)
+
+
+def _checker_frames(n: int, intruder: range = range(0)):
+    """A red/green checked 'person' drifting right over grey noise; in the frames of
+    `intruder`, a checked board in the same colours stands touching its right side."""
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:192, 0:256]
+    checker = np.where(((yy // 6 + xx // 6) % 2)[..., None] == 0, [200, 40, 40], [40, 160, 40])
+    for i in range(n):
+        frame = rng.normal(110, 6, (192, 256, 3)).clip(0, 255)
+        mask = np.zeros((192, 256), np.uint8)
+        x0 = 60 + 2 * i
+        mask[40:170, x0 : x0 + 40] = 1
+        if i in intruder:
+            board = np.zeros_like(mask)
+            board[60:140, x0 + 40 : x0 + 130] = 1
+            frame[board > 0] = checker[board > 0]
+        frame[mask > 0] = checker[mask > 0]
+        yield frame.astype(np.uint8), mask
+
+
+def test_shape_prior_keeps_a_suit_coloured_object_touching_the_person_out():
+    train = list(_checker_frames(12))
+    tables = SegmentationTables(scales=(1, 4)).fit([f for f, _ in train], [m for _, m in train])
+    run = list(_checker_frames(12, intruder=range(8, 9)))
+
+    def object_pixels(**config) -> list[int]:
+        cfg = SegmentConfig(scales=(4, 1), band_px=(3,), **config)
+        segmenter = Segmenter(tables.tables_, tables.config(), cfg)
+        return [int((segmenter(f) & ~m.astype(bool)).sum()) for f, m in run]
+
+    without = object_pixels(shape_weight=0.0)
+    with_prior = object_pixels(shape_weight=40.0, shape_margin_px=8.0)
+    board = 80 * 90
+    # Colour alone cannot tell the board from the person: it joins the person's component.
+    assert without[8] > board / 2, without
+    # The prior keeps out what lies beyond its margin from the previous silhouette. (It
+    # only slows an object that stays: each frame's silhouette is the next one's prior.)
+    assert with_prior[8] < without[8] / 3, with_prior
+    assert max(with_prior[:8] + with_prior[9:]) < 200, with_prior
+
+
+def test_search_window_gives_the_same_masks_on_a_steady_clip():
+    frames = list(_checker_frames(10))
+    tables = SegmentationTables(scales=(1, 4)).fit([f for f, _ in frames], [m for _, m in frames])
+
+    def masks(margin: int) -> list[np.ndarray]:
+        cfg = SegmentConfig(scales=(4, 1), band_px=(3,), search_margin_px=margin)
+        segmenter = Segmenter(tables.tables_, tables.config(), cfg)
+        return [segmenter(f) for f, _ in frames]
+
+    for near, everywhere, (_, truth) in zip(masks(48), masks(0), frames, strict=True):
+        assert iou(near > 0, truth > 0) > 0.9
+        assert np.array_equal(near, everywhere)

@@ -66,10 +66,21 @@ class SegmentConfig:
     use_m: bool = True
     use_t: bool = False  # off by default: it lowered IoU on the train-split clips (ablations)
     use_prior: bool = True  # -log p(label) where T cannot act (first frames, or T off)
+    # Shape prior: the person moves coherently, so person pixels far from the previous
+    # frame's silhouette cost shape_weight nats per shape_scale_px beyond shape_margin_px
+    # (full-resolution pixels), in the coarse solve. It detaches objects that touch the
+    # person only briefly (0: off).
+    shape_weight: float = 1.0
+    shape_margin_px: float = 24.0
+    shape_scale_px: float = 8.0
     # Solve every pixel at 1/scales[0], then only a band around the boundary at each finer
     # scale; the last must be 1 (full resolution). [1]: one full-resolution solve.
     scales: tuple[int, ...] = (8, 2, 1)
     band_px: tuple[int, ...] = (4, 2)  # band radius at scales[1:], in that scale's pixels
+    # With a previous mask, the coarse solve only looks this far (full-resolution pixels)
+    # around its bounding box: the person moves a few tens of pixels per frame (0: always
+    # the whole frame).
+    search_margin_px: int = 128
     connectivity: int = 4  # 4 or 8 neighbours in the graph
     largest_component: bool = True  # keep only the largest foreground component
     fill_holes_max_area: float = 0.0005  # fill background holes up to this share of the image
@@ -90,6 +101,13 @@ class SegmentConfig:
                 f"segment.band_px needs one radius (1..64) per scale after the first, "
                 f"got {list(self.band_px)} for scales {list(s)}"
             )
+        if self.shape_weight < 0 or self.shape_margin_px < 0 or self.shape_scale_px <= 0:
+            raise ConfigError(
+                "segment.shape_weight and shape_margin_px must not be negative, "
+                "shape_scale_px must be positive"
+            )
+        if self.search_margin_px < 0:
+            raise ConfigError("segment.search_margin_px must not be negative")
         if self.connectivity not in (4, 8):
             raise ConfigError("segment.connectivity must be 4 or 8")
         if not 0 <= self.fill_holes_max_area <= 1:

@@ -65,9 +65,15 @@ def unary(
     motion: np.ndarray | None,
     prev1: np.ndarray | None,
     prev2: np.ndarray | None,
+    shape: np.ndarray | None = None,
 ) -> np.ndarray:
-    """F - B cost of the pixels `pix` (flat indices into the image of `feats`)."""
+    """F - B cost of the pixels `pix` (flat indices into the image of `feats`).
+
+    shape: an extra F - B cost per pixel of the image (the shape prior), or None.
+    """
     cost = np.zeros(len(pix), np.float32)
+    if shape is not None:
+        cost += shape.ravel()[pix]
     if lt.use["C"]:
         cost += lt.colour[feats.colour.ravel()[pix]]
     if lt.use["G"]:

@@ -18,27 +18,29 @@ from mirrorfit.segment.features import FrameFeatures, Quantiser, scaled, scaled_
 from mirrorfit.segment.postprocess import fill_holes, largest_component
 
 
+def _full_box(scale: int, box) -> tuple[slice, slice]:
+    """The full-resolution slices of a box of the image at 1/scale."""
+    ys, xs = box
+    return slice(ys.start * scale, ys.stop * scale), slice(xs.start * scale, xs.stop * scale)
+
+
 class _Past:
     """One earlier frame: its image and mask, read at any scale inside a box of that scale."""
 
     def __init__(self, frame: np.ndarray, mask: np.ndarray, gray: dict[int, np.ndarray]):
         self.frame, self.mask = frame, mask
+        self.box = None  # (y, x, h, w) of the mask's foreground at full resolution
         self._gray = gray  # whole-frame gray images this frame already computed, by scale
-
-    @staticmethod
-    def _full_box(scale: int, box) -> tuple[slice, slice]:
-        ys, xs = box
-        return slice(ys.start * scale, ys.stop * scale), slice(xs.start * scale, xs.stop * scale)
 
     def gray(self, scale: int, box) -> np.ndarray:
         if scale in self._gray:
             return self._gray[scale][box]
         # Area averaging over whole blocks: the box of the scaled frame is the scaled box.
-        crop = np.ascontiguousarray(self.frame[self._full_box(scale, box)])
+        crop = np.ascontiguousarray(self.frame[_full_box(scale, box)])
         return cv2.cvtColor(scaled(crop, scale), cv2.COLOR_RGB2GRAY)
 
     def labels(self, scale: int, box) -> np.ndarray:
-        return scaled_labels(np.ascontiguousarray(self.mask[self._full_box(scale, box)]), scale)
+        return scaled_labels(np.ascontiguousarray(self.mask[_full_box(scale, box)]), scale)
 
 
 class Segmenter:
@@ -83,11 +85,36 @@ class Segmenter:
         if box == self._whole.get(scale):
             self._gray_now[scale] = feats.gray
         pix = np.flatnonzero(nodes)
-        cost = unary(lt, feats, pix, motion, prev1, prev2)
+        shape = None
+        if prev1 is not None and scale == self.config.scales[0]:
+            shape = self._shape_prior(scale, prev1)
+        cost = unary(lt, feats, pix, motion, prev1, prev2, shape)
         t = self._tick(f"features+unary@1/{scale}", t)
         labels = solve(lt, feats, nodes, fixed, cost, self.config.connectivity, self.parts[scale])
         self._tick(f"pairwise+cut@1/{scale}", t)
         return labels
+
+    def _search_box(self, scale: int, h: int, w: int) -> tuple[slice, slice]:
+        """Where the coarse solve looks: near the previous silhouette, or the whole frame."""
+        margin = self.config.search_margin_px
+        past = self.history[-1] if self.history else None
+        if margin <= 0 or past is None or past.box is None:
+            return slice(0, h), slice(0, w)
+        y, x, bh, bw = past.box
+        return (
+            slice(max(0, (y - margin) // scale), min(h, (y + bh + margin) // scale + 1)),
+            slice(max(0, (x - margin) // scale), min(w, (x + bw + margin) // scale + 1)),
+        )
+
+    def _shape_prior(self, scale: int, previous: np.ndarray) -> np.ndarray | None:
+        """F - B cost growing with the distance from the previous silhouette (labels at scale)."""
+        cfg = self.config
+        if cfg.shape_weight <= 0 or not previous.any():
+            return None
+        outside = np.ascontiguousarray(1 - previous)
+        distance = cv2.distanceTransform(outside, cv2.DIST_L2, 3) * np.float32(scale)
+        excess = np.maximum(distance - np.float32(cfg.shape_margin_px), 0)
+        return np.float32(cfg.shape_weight / cfg.shape_scale_px) * excess
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """The person mask (H, W) uint8, 0/1, of the next frame."""
@@ -95,16 +122,19 @@ class Segmenter:
         h, w = frame.shape[:2]
         t = time.perf_counter()
         first = cfg.scales[0]
-        image = scaled(frame, first)
-        everything = (slice(0, image.shape[0]), slice(0, image.shape[1]))
+        h_first, w_first = h // first, w // first
+        everything = (slice(0, h_first), slice(0, w_first))
+        search = self._search_box(first, h_first, w_first)
+        image = scaled(frame[_full_box(first, search)], first)
         self._whole = {first: everything}
         self._gray_now: dict[int, np.ndarray] = {}
-        labels = self._solve(
+        labels = np.zeros((h_first, w_first), np.uint8)
+        labels[search] = self._solve(
             first,
             image,
             np.ones(image.shape[:2], bool),
             np.zeros(image.shape[:2], np.uint8),
-            everything,
+            search,
         )
         t = time.perf_counter()
         if cfg.largest_component:
@@ -123,7 +153,11 @@ class Segmenter:
             mask[box] = fill_holes(
                 np.ascontiguousarray(mask[box]), int(cfg.fill_holes_max_area * h * w)
             )
-        self.history = [*self.history[-1:], _Past(frame, mask, self._gray_now)]
+        past = _Past(frame, mask, self._gray_now)
+        if mask.any():
+            x, y, bw, bh = cv2.boundingRect(np.ascontiguousarray(mask[box]))
+            past.box = (box[0].start + y, box[1].start + x, bh, bw)
+        self.history = [*self.history[-1:], past]
         self._tick("post", t)
         self.frames += 1
         return mask
