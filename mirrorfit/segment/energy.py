@@ -62,25 +62,27 @@ def unary(
     lt: LevelTables,
     feats: FrameFeatures,
     pix: np.ndarray,
-    motion: np.ndarray | None,
+    prev_gray: np.ndarray | None,
     prev1: np.ndarray | None,
     prev2: np.ndarray | None,
     shape: np.ndarray | None = None,
 ) -> np.ndarray:
     """F - B cost of the pixels `pix` (flat indices into the image of `feats`).
 
+    prev_gray: the previous frame's gray image (for M), or None.
     shape: an extra F - B cost per pixel of the image (the shape prior), or None.
     """
     cost = np.zeros(len(pix), np.float32)
     if shape is not None:
         cost += shape.ravel()[pix]
     if lt.use["C"]:
-        cost += lt.colour[feats.colour.ravel()[pix]]
+        cost += lt.colour[feats.colour_at(pix)]
     if lt.use["G"]:
-        cost += lt.gradient[feats.gradient.ravel()[pix]]
+        cost += lt.gradient[feats.gradient_at(pix)]
     n_motion = len(lt.motion) // 2
-    if lt.use["M"] and prev1 is not None:
-        cost += lt.motion[prev1.ravel()[pix].astype(np.int32) * n_motion + motion.ravel()[pix]]
+    if lt.use["M"] and prev1 is not None and prev_gray is not None:
+        motion = feats.motion_at(prev_gray, pix)
+        cost += lt.motion[prev1.ravel()[pix].astype(np.int32) * n_motion + motion]
     if lt.use["T"] and prev2 is not None:
         cost += lt.temporal[prev1.ravel()[pix].astype(np.int32) * 2 + prev2.ravel()[pix]]
     elif lt.use["prior"]:

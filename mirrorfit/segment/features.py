@@ -46,6 +46,17 @@ class Quantiser:
         )
         luma = _sqrt_bins(c.luma_difference_bins, 96).astype(np.uint8)
         object.__setattr__(self, "luma_diff_lut", luma)
+        # The same bins, multiplied into their place in the combined index of C, G and M.
+
+        def place(lut, stride):
+            return getattr(self, lut).astype(np.int32) * stride
+
+        sv = c.saturation_bins * c.value_bins
+        object.__setattr__(self, "colour_hue", place("hue_lut", sv))
+        object.__setattr__(self, "colour_sat", place("sat_lut", c.value_bins))
+        object.__setattr__(self, "colour_value", place("value_lut", 1))
+        object.__setattr__(self, "gradient_x", place("grad_lut", c.gradient_bins))
+        object.__setattr__(self, "motion_magnitude", place("grad_lut", c.change_bins))
 
     @property
     def n_colour(self) -> int:
@@ -76,32 +87,54 @@ class Quantiser:
 
 
 class FrameFeatures:
-    """Features of one RGB image (a whole frame at some scale, or a crop of one)."""
+    """Features of one RGB image (a whole frame at some scale, or a crop of one).
+
+    The per-pixel channels (hue, saturation, value, gray, gradients) are computed for the
+    whole image by OpenCV; the tables' bins are combined only for the pixels asked for
+    (`pix`: flat indices, None: every pixel), as a band solve needs few of them.
+    """
 
     def __init__(self, rgb: np.ndarray, quantiser: Quantiser):
         self.q = quantiser
-        hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL)
-        self.hue = np.ascontiguousarray(hsv[..., 0])
-        self.sat = np.ascontiguousarray(hsv[..., 1])
+        self.hue, self.sat, self.value = cv2.split(cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL))
         self.gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-        c = quantiser.config
-        hue_bin = cv2.LUT(self.hue, quantiser.hue_lut)
-        sat_bin = cv2.LUT(self.sat, quantiser.sat_lut)
-        self.colour = hue_bin.astype(np.int32) * c.saturation_bins + sat_bin
-        if c.value_bins > 1:
-            value_bin = cv2.LUT(np.ascontiguousarray(hsv[..., 2]), quantiser.value_lut)
-            self.colour = self.colour * c.value_bins + value_bin
-        gx = cv2.convertScaleAbs(cv2.Sobel(self.gray, cv2.CV_16S, 1, 0, ksize=3), alpha=0.25)
-        gy = cv2.convertScaleAbs(cv2.Sobel(self.gray, cv2.CV_16S, 0, 1, ksize=3), alpha=0.25)
-        gx_bin = cv2.LUT(gx, quantiser.grad_lut)
-        gy_bin = cv2.LUT(gy, quantiser.grad_lut)
-        self.gradient = gx_bin.astype(np.int32) * c.gradient_bins + gy_bin
-        self.magnitude = cv2.LUT(cv2.max(gx, gy), quantiser.grad_lut)
+        self.gx = cv2.convertScaleAbs(cv2.Sobel(self.gray, cv2.CV_16S, 1, 0, ksize=3), alpha=0.25)
+        self.gy = cv2.convertScaleAbs(cv2.Sobel(self.gray, cv2.CV_16S, 0, 1, ksize=3), alpha=0.25)
+
+    @staticmethod
+    def _at(channel: np.ndarray, pix: np.ndarray | None) -> np.ndarray:
+        return channel if pix is None else channel.ravel()[pix]
+
+    def colour_at(self, pix: np.ndarray | None = None) -> np.ndarray:
+        """C's bin: (hue, saturation[, value])."""
+        q = self.q
+        index = q.colour_hue[self._at(self.hue, pix)] + q.colour_sat[self._at(self.sat, pix)]
+        if q.config.value_bins > 1:
+            index += q.colour_value[self._at(self.value, pix)]
+        return index
+
+    def gradient_at(self, pix: np.ndarray | None = None) -> np.ndarray:
+        """G's bin: (|horizontal|, |vertical|) gradient."""
+        q = self.q
+        return q.gradient_x[self._at(self.gx, pix)] + q.grad_lut[self._at(self.gy, pix)]
+
+    def motion_at(self, previous_gray: np.ndarray, pix: np.ndarray | None = None) -> np.ndarray:
+        """M's bin: (gradient magnitude, temporal change against the previous image)."""
+        q = self.q
+        magnitude = q.motion_magnitude[self._at(cv2.max(self.gx, self.gy), pix)]
+        change = self._at(cv2.absdiff(self.gray, previous_gray), pix)
+        return magnitude + q.change_lut[change]
+
+    @property
+    def colour(self) -> np.ndarray:
+        return self.colour_at()
+
+    @property
+    def gradient(self) -> np.ndarray:
+        return self.gradient_at()
 
     def motion(self, previous_gray: np.ndarray) -> np.ndarray:
-        """M's bin: (gradient magnitude, temporal change against the previous image)."""
-        change = cv2.LUT(cv2.absdiff(self.gray, previous_gray), self.q.change_lut)
-        return self.magnitude.astype(np.int32) * self.q.config.change_bins + change
+        return self.motion_at(previous_gray)
 
     def neighbour_pairs(self, dy: int, dx: int) -> tuple[tuple[slice, slice], tuple[slice, slice]]:
         """Slices selecting every pixel p and its neighbour q = p + (dy, dx) inside the image."""

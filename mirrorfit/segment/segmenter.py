@@ -81,14 +81,13 @@ class Segmenter:
         prev_gray = past[-1].gray(scale, box) if past else None
         prev1 = past[-1].labels(scale, box) if past else None
         prev2 = past[-2].labels(scale, box) if len(past) > 1 else None
-        motion = feats.motion(prev_gray) if prev_gray is not None and lt.use["M"] else None
         if box == self._whole.get(scale):
             self._gray_now[scale] = feats.gray
         pix = np.flatnonzero(nodes)
         shape = None
         if prev1 is not None and scale == self.config.scales[0]:
             shape = self._shape_prior(scale, prev1)
-        cost = unary(lt, feats, pix, motion, prev1, prev2, shape)
+        cost = unary(lt, feats, pix, prev_gray, prev1, prev2, shape)
         t = self._tick(f"features+unary@1/{scale}", t)
         labels = solve(lt, feats, nodes, fixed, cost, self.config.connectivity, self.parts[scale])
         self._tick(f"pairwise+cut@1/{scale}", t)
