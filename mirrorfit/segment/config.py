@@ -17,6 +17,9 @@ TERMS = ("C", "N", "G", "M", "T")
 class TablesConfig:
     hue_bins: int = 32  # colour table C: hue bins (hue is circular)
     saturation_bins: int = 32  # colour table C: saturation bins
+    # C also bins the HSV value (1: hue x saturation only, as the paper): it tells a dark
+    # purple shelf from the suit's bright purple squares.
+    value_bins: int = 8
     gradient_bins: int = 16  # G: bins of |horizontal| and |vertical| gradient; M: of magnitude
     change_bins: int = 8  # M: bins of the temporal intensity change |I_t - I_t-1|
     difference_bins: int = 12  # N: bins of the hue and of the saturation difference
@@ -31,6 +34,8 @@ class TablesConfig:
     fine_band_px: int = 8
 
     def validate(self) -> None:
+        if not 1 <= self.value_bins <= 64:
+            raise ConfigError("train_seg.value_bins must be within 1..64")
         for name in ("hue_bins", "saturation_bins", "gradient_bins", "change_bins"):
             if not 2 <= getattr(self, name) <= 256:
                 raise ConfigError(f"train_seg.{name} must be within 2..256")
@@ -51,9 +56,9 @@ class TablesConfig:
 @dataclass
 class SegmentConfig:
     sigma_c: float = 1.0  # weight of colour C (hue x saturation)
-    sigma_n: float = 1.0  # weight of the neighbourhood term N (pairwise)
+    sigma_n: float = 1.5  # weight of the neighbourhood term N (pairwise)
     sigma_g: float = 1.0  # weight of gradient G
-    sigma_m: float = 1.0  # weight of motion M (needs the previous frame's labels)
+    sigma_m: float = 0.5  # weight of motion M (needs the previous frame's labels)
     sigma_t: float = 1.0  # weight of temporal T (needs the two previous frames' labels)
     use_c: bool = True  # switches for ablations
     use_n: bool = True
@@ -61,10 +66,21 @@ class SegmentConfig:
     use_m: bool = True
     use_t: bool = False  # off by default: it lowered IoU on the train-split clips (ablations)
     use_prior: bool = True  # -log p(label) where T cannot act (first frames, or T off)
+    # Shape prior: the person moves coherently, so person pixels far from the previous
+    # frame's silhouette cost shape_weight nats per shape_scale_px beyond shape_margin_px
+    # (full-resolution pixels), in the coarse solve. It detaches objects that touch the
+    # person only briefly (0: off).
+    shape_weight: float = 1.0
+    shape_margin_px: float = 24.0
+    shape_scale_px: float = 8.0
     # Solve every pixel at 1/scales[0], then only a band around the boundary at each finer
     # scale; the last must be 1 (full resolution). [1]: one full-resolution solve.
     scales: tuple[int, ...] = (8, 2, 1)
     band_px: tuple[int, ...] = (4, 2)  # band radius at scales[1:], in that scale's pixels
+    # With a previous mask, the coarse solve only looks this far (full-resolution pixels)
+    # around its bounding box: the person moves a few tens of pixels per frame (0: always
+    # the whole frame).
+    search_margin_px: int = 128
     connectivity: int = 4  # 4 or 8 neighbours in the graph
     largest_component: bool = True  # keep only the largest foreground component
     fill_holes_max_area: float = 0.0005  # fill background holes up to this share of the image
@@ -85,6 +101,13 @@ class SegmentConfig:
                 f"segment.band_px needs one radius (1..64) per scale after the first, "
                 f"got {list(self.band_px)} for scales {list(s)}"
             )
+        if self.shape_weight < 0 or self.shape_margin_px < 0 or self.shape_scale_px <= 0:
+            raise ConfigError(
+                "segment.shape_weight and shape_margin_px must not be negative, "
+                "shape_scale_px must be positive"
+            )
+        if self.search_margin_px < 0:
+            raise ConfigError("segment.search_margin_px must not be negative")
         if self.connectivity not in (4, 8):
             raise ConfigError("segment.connectivity must be 4 or 8")
         if not 0 <= self.fill_holes_max_area <= 1:

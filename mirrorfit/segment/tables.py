@@ -14,7 +14,6 @@ from collections.abc import Iterable
 
 import cv2
 import numpy as np
-from scipy.ndimage import gaussian_filter
 
 from mirrorfit.segment.config import TablesConfig
 from mirrorfit.segment.features import (
@@ -37,6 +36,8 @@ def _neg_log(counts: np.ndarray, shape: tuple[int, ...], blur: float, pseudo: fl
     lead = counts.shape[:-1]
     grid = counts.reshape(*lead, *shape).astype(np.float64)
     if blur > 0:
+        from scipy.ndimage import gaussian_filter  # only training needs scipy
+
         sigma = (0,) * len(lead) + (blur,) * len(shape)
         mode = ("nearest",) * len(lead) + tuple("wrap" if w else "nearest" for w in wrap)
         grid = gaussian_filter(grid, sigma, mode=mode)
@@ -94,7 +95,11 @@ class _Counts:
         prior = (self.labels + pseudo) / (self.labels.sum() + 2 * pseudo)
         return {
             "C": _neg_log(
-                self.colour, (c.hue_bins, c.saturation_bins), blur, pseudo, (True, False)
+                self.colour,
+                (c.hue_bins, c.saturation_bins, c.value_bins),
+                blur,
+                pseudo,
+                (True, False, False),
             ),
             "N": _neg_log(
                 self.difference, (d, d, c.luma_difference_bins), blur, pseudo, (False,) * 3
@@ -129,6 +134,7 @@ class SegmentationTables:
         *,
         hue_bins: int = 32,
         saturation_bins: int = 32,
+        value_bins: int = 8,
         gradient_bins: int = 16,
         change_bins: int = 8,
         difference_bins: int = 12,
@@ -140,6 +146,7 @@ class SegmentationTables:
     ):
         self.hue_bins = hue_bins
         self.saturation_bins = saturation_bins
+        self.value_bins = value_bins
         self.gradient_bins = gradient_bins
         self.change_bins = change_bins
         self.difference_bins = difference_bins
