@@ -37,6 +37,7 @@ MOCAP = SHARED / "mocap" / "bandai-namco-1"
 SPLITS = SHARED / "mocap" / "splits.toml"
 DEFAULT_CACHE = Path("/work/data/pose720")
 DESCRIPTORS = ("fc+hog", "fc", "hog", "silhouette")
+FEATURES_NAME = "features.npz"  # describe's output in each clip folder (--features-name)
 BASES = (512, 768, 1024, 1500)
 # The order rows run in: the ones the claims need first, so a time-boxed run has them.
 PRIORITY = [(1500, d) for d in DESCRIPTORS] + [(s, "fc+hog") for s in (1024, 768, 512)]
@@ -133,7 +134,7 @@ class Clip:
 
     @property
     def features(self) -> Path:
-        return self.folder / "features.npz"
+        return self.folder / FEATURES_NAME
 
     def rendered(self) -> bool:
         return all(p.exists() for p in (self.video, self.masks, self.pose, self.camera))
@@ -520,6 +521,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-train-row", action="store_true")
     parser.add_argument("--no-train", action="store_true", help="skip rows without a model")
     parser.add_argument(
+        "--features-name", default=FEATURES_NAME, help="describe's file name in each clip folder"
+    )
+    parser.add_argument(
         "--only",
         choices=("all", "blazepose", "features", "describe", "train", "sweep"),
         default="all",
@@ -528,6 +532,8 @@ def main(argv=None) -> int:
         "models of one descriptor, its descriptors computed once",
     )
     args = parser.parse_args(argv)
+    global FEATURES_NAME
+    FEATURES_NAME = args.features_name
 
     log = Log(args.out / "commands.log")
     log(f"# bench_pose {' '.join(sys.argv[1:])}")
