@@ -169,6 +169,11 @@ def ensure_features(log: Log, clip: Clip) -> None:
     log(f"  {report.n_frames} frames, {report.frames_per_second:.1f} frames/s")
 
 
+def set_features_name(name: str) -> None:
+    global FEATURES_NAME
+    FEATURES_NAME = name
+
+
 def n_frames_of(clip: Clip) -> int:
     return int(json.loads((clip.folder / "meta.json").read_text())["n_frames"])
 
@@ -521,7 +526,7 @@ def main(argv=None) -> int:
     parser.add_argument("--no-train-row", action="store_true")
     parser.add_argument("--no-train", action="store_true", help="skip rows without a model")
     parser.add_argument(
-        "--features-name", default=FEATURES_NAME, help="describe's file name in each clip folder"
+        "--features-name", default="features.npz", help="describe's file name in each clip"
     )
     parser.add_argument(
         "--only",
@@ -532,8 +537,7 @@ def main(argv=None) -> int:
         "models of one descriptor, its descriptors computed once",
     )
     args = parser.parse_args(argv)
-    global FEATURES_NAME
-    FEATURES_NAME = args.features_name
+    set_features_name(args.features_name)
 
     log = Log(args.out / "commands.log")
     log(f"# bench_pose {' '.join(sys.argv[1:])}")
