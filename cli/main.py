@@ -5,20 +5,21 @@ import sys
 
 import click
 
-from cli.not_implemented import PENDING, pending_command
 from mirrorfit import __version__
 
-# Subcommands built so far: name -> module with a `command`.
+# Every subcommand: name -> module with a `command`.
 BUILT: dict[str, str] = {
     "motion": "cli.motion",
     "synth": "cli.synth",
     "simulate": "cli.simulate",
-    "train-rvm": "cli.train_rvm",
-    "describe": "cli.describe",
     "calibrate": "cli.calibrate",
-    "composite": "cli.composite",
     "train-seg": "cli.train_seg",
     "segment": "cli.segment",
+    "describe": "cli.describe",
+    "train-rvm": "cli.train_rvm",
+    "reconstruct": "cli.reconstruct",
+    "composite": "cli.composite",
+    "evaluate": "cli.evaluate",
 }
 
 
@@ -27,13 +28,11 @@ class MirrorfitGroup(click.Group):
     and reports usage mistakes like every other bad input: one `error:` line, exit status 1."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
-        return sorted(set(BUILT) | set(PENDING))
+        return sorted(BUILT)
 
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name in BUILT:
             return importlib.import_module(BUILT[name]).command
-        if name in PENDING:
-            return pending_command(name, PENDING[name])
         return None
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):

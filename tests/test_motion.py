@@ -92,14 +92,3 @@ def test_config_file_sits_between_defaults_and_options(tmp_path):
     assert read_bvh(out).n_frames == 12
     assert CliRunner().invoke(main, args + ["--frames", "7"]).exit_code == 0
     assert read_bvh(out).n_frames == 7
-
-
-def test_unbuilt_subcommands_say_so():
-    from cli.not_implemented import PENDING
-
-    if not PENDING:
-        pytest.skip("every subcommand is built")
-    name = sorted(PENDING)[0]
-    result = CliRunner().invoke(main, [name, "--features", "x.npz"])
-    assert result.exit_code == 1
-    assert result.output.strip() == f"error: {name} is not implemented yet"
