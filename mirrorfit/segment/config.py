@@ -76,7 +76,7 @@ class SegmentConfig:
     # Solve every pixel at 1/scales[0], then only a band around the boundary at each finer
     # scale; the last must be 1 (full resolution). [1]: one full-resolution solve.
     scales: tuple[int, ...] = (8, 2, 1)
-    band_px: tuple[int, ...] = (4, 2)  # band radius at scales[1:], in that scale's pixels
+    band_px: tuple[int, ...] = (3, 2)  # band radius at scales[1:], in that scale's pixels
     # With a previous mask, the coarse solve only looks this far (full-resolution pixels)
     # around its bounding box: the person moves a few tens of pixels per frame (0: always
     # the whole frame).
