@@ -241,6 +241,8 @@ def main() -> int:
         variants["without post-processing"] = {"largest_component": False,
                                                "fill_holes_max_area": 0.0}  # fmt: skip
         variants["without the prior"] = {"use_prior": False}
+        variants["without the shape prior"] = {"shape_weight": 0.0}
+        variants["coarse solve over the whole frame"] = {"search_margin_px": 0}
         variants["8-connected graph"] = {"connectivity": 8}
         for name, cfg in variants.items():
             if args.only and args.only not in name:
