@@ -80,7 +80,7 @@ class Segmenter:
         past = self.history
         prev_gray = past[-1].gray(scale, box) if past else None
         prev1 = past[-1].labels(scale, box) if past else None
-        prev2 = past[-2].labels(scale, box) if len(past) > 1 else None
+        prev2 = past[-2].labels(scale, box) if len(past) > 1 and lt.use["T"] else None
         if box == self._whole.get(scale):
             self._gray_now[scale] = feats.gray
         pix = np.flatnonzero(nodes)
@@ -124,9 +124,11 @@ class Segmenter:
         h_first, w_first = h // first, w // first
         everything = (slice(0, h_first), slice(0, w_first))
         search = self._search_box(first, h_first, w_first)
-        image = scaled(frame[_full_box(first, search)], first)
+        # The whole frame at the first scale: its gray image serves the next frame's M.
+        whole = scaled(frame, first)
+        image = np.ascontiguousarray(whole[search])
         self._whole = {first: everything}
-        self._gray_now: dict[int, np.ndarray] = {}
+        self._gray_now = {first: cv2.cvtColor(whole, cv2.COLOR_RGB2GRAY)}
         labels = np.zeros((h_first, w_first), np.uint8)
         labels[search] = self._solve(
             first,
