@@ -7,7 +7,9 @@ Clips whose style (the third part of dataset-1_<motion>_<style>_001) is in --val
 validate; the rest train. Each variant is `key=value,...` over DescriptorConfig and
 RegressorConfig fields. Prints per variant: mean absolute angle error (degrees, wrapped, over
 the regressed rotation channels, from the pose vectors' (sin, cos) pairs) on the validation
-and training frames, relevant vectors, and times.
+and training frames, PA-MPJPE on the validation frames (mm, over the limbs' joints and the
+head, after a similarity Procrustes per frame, the pose vectors decoded to motions),
+relevant vectors, and times.
 """
 
 import argparse
@@ -21,8 +23,10 @@ from mirrorfit.config import from_dict
 from mirrorfit.rvm.config import DescriptorConfig, RegressorConfig, TrainRVMConfig
 from mirrorfit.rvm.kmeans import nearest
 from mirrorfit.rvm.model import make_descriptor, make_regressor, output_scale
+from mirrorfit.skeleton.kinematics import forward_kinematics
 from mirrorfit.skeleton.model import Motion
 from mirrorfit.skeleton.pose_vector import PoseEncoder
+from mirrorfit.skeleton.roles import find_roles
 from mirrorfit.stages.train_rvm import Clip, _load, _usable, concat_features
 
 
@@ -30,6 +34,44 @@ def angle_error_deg(pred: np.ndarray, truth: np.ndarray) -> float:
     a = np.arctan2(pred[:, 3::2], pred[:, 4::2])
     b = np.arctan2(truth[:, 3::2], truth[:, 4::2])
     return float(np.degrees(np.abs(np.angle(np.exp(1j * (a - b))))).mean())
+
+
+# The joints PA-MPJPE compares (as the evaluate stage): the limbs' joints and the head.
+POSITION_ROLES = (
+    "upper_arm_l", "upper_arm_r", "forearm_l", "forearm_r", "hand_l", "hand_r",
+    "thigh_l", "thigh_r", "shin_l", "shin_r", "foot_l", "foot_r", "head",
+)  # fmt: skip
+
+
+def similarity_align(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """(F, K, 3) `pred` moved onto `truth` per frame by the least-squares similarity."""
+    p = pred - pred.mean(axis=1, keepdims=True)
+    t = truth - truth.mean(axis=1, keepdims=True)
+    u, s, vt = np.linalg.svd(np.einsum("fki,fkj->fij", t, p))
+    d = np.ones_like(s)
+    d[:, 2] = np.where(np.linalg.det(u @ vt) < 0, -1.0, 1.0)
+    rot = u @ (d[:, :, None] * vt)
+    scale = np.sum(s * d, axis=1) / np.maximum(np.einsum("fki,fki->f", p, p), 1e-300)
+    return scale[:, None, None] * np.einsum("fij,fkj->fki", rot, p) + truth.mean(1, keepdims=True)
+
+
+def pa_mpjpe_mm(pred, truth, items, encoder, joints) -> float:
+    """Mean PA-MPJPE (mm) of the pose vectors decoded per clip (each clip's camera, boxes)."""
+    errors, start = [], 0
+    for item in items:
+        u = _usable(item.features)
+        stop = start + int(u.sum())
+        boxes = item.features.box[u]
+        unit_mm = 1000.0 * item.camera.world_unit_m
+        pos = [
+            forward_kinematics(
+                encoder.skeleton_, encoder.decode(v, item.camera, boxes, 0.04).values
+            )[0][:, joints]
+            for v in (pred[start:stop], truth[start:stop])
+        ]
+        errors.append(unit_mm * np.linalg.norm(similarity_align(*pos) - pos[1], axis=-1))
+        start = stop
+    return float(np.concatenate(errors).mean())
 
 
 def parse_variant(text: str) -> TrainRVMConfig:
@@ -60,9 +102,9 @@ def parse_variant(text: str) -> TrainRVMConfig:
     )
 
 
-def load(folders: list[Path], step: int):
+def load(folders: list[Path], step: int, name: str):
     """The clips, every `step`-th frame (neighbouring frames are nearly the same pose)."""
-    items = [_load(Clip(f / "features.npz", f / "pose.bvh", f / "camera.json")) for f in folders]
+    items = [_load(Clip(f / name, f / "pose.bvh", f / "camera.json")) for f in folders]
     if step > 1:
         for item in items:
             keep = np.arange(0, item.features.n_frames, step)
@@ -79,15 +121,19 @@ def main() -> None:
     parser.add_argument("--max-clips", type=int, default=0)
     parser.add_argument("--train-step", type=int, default=1, help="every so many frames")
     parser.add_argument("--val-step", type=int, default=1)
+    parser.add_argument("--features-name", default="features.npz", help="file in each clip")
     args = parser.parse_args()
-    folders = sorted(p.parent for p in args.clips.glob("*/features.npz"))
+    folders = sorted(p.parent for p in args.clips.glob(f"*/{args.features_name}"))
     if args.max_clips:
         folders = folders[: args.max_clips]
     styles = set(args.val_styles.split(","))
     val = [f for f in folders if f.name.split("_")[2] in styles]
     train = [f for f in folders if f not in val]
     t0 = time.perf_counter()
-    train_items, val_items = load(train, args.train_step), load(val, args.val_step)
+    train_items, val_items = (
+        load(train, args.train_step, args.features_name),
+        load(val, args.val_step, args.features_name),
+    )
     print(f"{len(train)} training clips, {len(val)} validation clips; read in "
           f"{time.perf_counter() - t0:.1f} s")  # fmt: skip
     skeleton = train_items[0].motion.skeleton
@@ -111,7 +157,10 @@ def main() -> None:
     print(f"{len(y_train)} training frames, {len(y_val)} validation frames, "
           f"{encoder.n_features_} pose values")  # fmt: skip
     mean_pose = angle_error_deg(np.repeat(y_train.mean(0, keepdims=True), len(y_val), 0), y_val)
-    print(f"baseline (mean training pose): {mean_pose:.2f} deg on validation")
+    joints = [find_roles(skeleton)[role] for role in POSITION_ROLES]
+    mean_vec = np.repeat(y_train.mean(0, keepdims=True), len(y_val), 0)
+    mean_pa = pa_mpjpe_mm(mean_vec, y_val, val_items, encoder, joints)
+    print(f"baseline (mean training pose): {mean_pose:.2f} deg, PA-MPJPE {mean_pa:.1f} mm")
     cache = {}
 
     def part(config: TrainRVMConfig, kind: str):
@@ -145,8 +194,10 @@ def main() -> None:
         nn = nearest(x_val, x_train)[0][:, 0]
         err_nn = angle_error_deg(y_train[nn], y_val)
         err_train = angle_error_deg(regressor.predict(x_train), y_train)
+        pa_val = pa_mpjpe_mm(pred, y_val, val_items, encoder, joints)
         print(
-            f"{text:50s} val {err_val:6.2f} deg  train {err_train:6.2f} deg  1-NN {err_nn:6.2f}  "
+            f"{text:50s} val {err_val:6.2f} deg  PA {pa_val:5.1f} mm  train {err_train:6.2f} deg  "
+            f"1-NN {err_nn:6.2f}  "
             f"{regressor.n_relevant_:4d}/{len(regressor.basis_)} relevant  "
             f"width {regressor.width_:.3f}  descriptor {t_desc:.0f} s  rvm {t_rvm:.0f} s",
             flush=True,

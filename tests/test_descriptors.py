@@ -148,3 +148,42 @@ def test_fc_hog_is_the_fc_and_hog_descriptors_side_by_side():
     fc = FrameDescriptor(kind="fc", **small).fit(features).transform(features)
     hog = FrameDescriptor(kind="hog", **small).fit(features).transform(features)
     np.testing.assert_array_equal(both, np.concatenate([fc[:, :12], hog[:, :8], fc[:, 12:]], 1))
+
+
+def two_places(n_random=20) -> FeatureSet:
+    """Random frames, then two frames with one box: the same five-marker cluster (same
+    neighbourhoods) near the box's top, then near its bottom; the same HOG block at the top
+    left, then at the bottom right."""
+    random = random_features(n_frames=n_random, seed=3, empty=())
+    box = [100.0, 50.0, 150.0, 300.0]
+    cluster = np.array([[0, 0], [20, 0], [0, 20], [20, 20], [10, 10]], np.float64)
+    block = np.random.default_rng(5).exponential(1.0, 36)
+    placed = []
+    for corner, cell in (([150.0, 70.0], (0, 0)), ([150.0, 300.0], (15, 15))):
+        hog = np.zeros((16, 16, 36))
+        hog[cell] = block / np.linalg.norm(block)
+        placed.append(frame(cluster + corner, [0, 1, 2, 0, 1], box, hog))
+    frames = [random.frame(i) for i in range(n_random)] + placed
+    return FeatureSet.from_frames(frames, (640, 480), 25.0)
+
+
+@pytest.mark.parametrize("norm", ["l2", "hellinger"])
+def test_spatial_words_tell_one_pattern_at_two_places_apart(norm):
+    features = two_places()
+    a, b = features.n_frames - 2, features.n_frames - 1
+    small = {"n_fc": 16, "n_hog": 8, "norm": norm}
+    for part, weight, columns in (
+        ("fc_place", 0.3, slice(0, 16)),
+        ("hog_place", 0.5, slice(16, 24)),
+    ):
+        bag = FrameDescriptor(kind="fc+hog", **small).fit(features).transform(features)
+        placed_d = FrameDescriptor(kind="fc+hog", **{part: weight}, **small).fit(features)
+        placed = placed_d.transform(features)
+        # Without places the two frames' words are the same; with them they differ.
+        np.testing.assert_allclose(bag[a, columns], bag[b, columns], atol=1e-12)
+        assert np.linalg.norm(placed[a, columns] - placed[b, columns]) > 0.1
+        np.testing.assert_allclose(np.linalg.norm(placed[:, columns], axis=1), 1.0)
+        # Places are relative to the box: the descriptor does not depend on the frame's size.
+        np.testing.assert_allclose(placed_d.transform(scaled(features, 2.0)), placed, atol=1e-9)
+        restored = FrameDescriptor.from_arrays(placed_d.to_arrays())
+        np.testing.assert_array_equal(restored.transform(features), placed)

@@ -7,7 +7,7 @@ A `--config` file holds a `[train_rvm]` table with `[train_rvm.descriptor]`,
 from dataclasses import dataclass, field
 
 from mirrorfit.errors import ConfigError
-from mirrorfit.rvm.descriptors import HOG_MODES, KINDS
+from mirrorfit.rvm.descriptors import HOG_MODES, KINDS, NORMS
 from mirrorfit.rvm.regressor import KERNELS
 
 OUTPUT_SCALES = ("root", "all")
@@ -29,6 +29,10 @@ class DescriptorConfig:
     hog_mode: str = "block"  # block: each block's 36 bins vote | frame: the whole 16x16x36 grid
     sil_box: bool = True  # the silhouette baseline also gets the 4 box values
     box_weight: float = 1.0  # scale of the box values against the unit-length histograms
+    fc_place: float = 0.0  # weight of each marker's place in the box ((x, y) - box corner) /
+    # box height, appended to its FC histogram before quantising; 0: a bag of words
+    hog_place: float = 0.0  # the same for each HOG block's centre (hog_mode block)
+    norm: str = "l2"  # codebook votes: l2 (divided by their length) | hellinger (sqrt shares)
     codebook_rows: int = 60000  # histograms at most (drawn at random) per codebook's k-means
     codebook_frames: int = 10000  # frames at most those are drawn from
     kmeans_iter: int = 30  # Lloyd iterations of the codebooks
@@ -38,6 +42,10 @@ class DescriptorConfig:
             raise ConfigError(f"descriptor.kind: {self.kind!r} is not one of {', '.join(KINDS)}")
         if self.hog_mode not in HOG_MODES:
             raise ConfigError(f"descriptor.hog_mode: {self.hog_mode!r} is not frame or block")
+        if self.norm not in NORMS:
+            raise ConfigError(f"descriptor.norm: {self.norm!r} is not l2 or hellinger")
+        if self.fc_place < 0 or self.hog_place < 0:
+            raise ConfigError("descriptor: fc_place and hog_place must be >= 0")
         if min(self.n_fc, self.n_hog, self.n_sil, self.votes, self.kmeans_iter) < 1:
             raise ConfigError("descriptor: codebook sizes, votes and kmeans_iter must be >= 1")
         if not (self.fc_radius > 0 and 0 < self.fc_inner < 1):

@@ -33,6 +33,7 @@ from mirrorfit.skeleton.pose_vector import NotFittedError
 
 KINDS = ("fc+hog", "fc", "hog", "silhouette")
 HOG_MODES = ("frame", "block")
+NORMS = ("l2", "hellinger")
 CHUNK_FRAMES = 256  # frames described at a time: memory flat in clip length
 
 
@@ -62,9 +63,12 @@ class Codebook:
         self.sigma2_ = max(km.inertia_ / len(rows), 1e-12)
         return self
 
-    def vote(self, rows: np.ndarray, owner: np.ndarray, n_frames: int) -> np.ndarray:
-        """(n_frames, n_centres) soft-vote histograms, L2-normalised; all-zero rows and
-        frames without rows vote nothing."""
+    def vote(
+        self, rows: np.ndarray, owner: np.ndarray, n_frames: int, norm: str = "l2"
+    ) -> np.ndarray:
+        """(n_frames, n_centres) soft-vote histograms, unit length: "l2" the votes divided
+        by their length, "hellinger" the square roots of the votes' shares; all-zero rows
+        and frames without rows vote nothing."""
         out = np.zeros((n_frames, self.n_centres))
         live = np.any(rows != 0, axis=1)
         if np.any(live):
@@ -76,6 +80,8 @@ class Codebook:
             out = np.bincount(
                 flat.ravel(), weights.ravel(), minlength=n_frames * self.n_centres
             ).reshape(n_frames, self.n_centres)
+        if norm == "hellinger":
+            out = np.sqrt(out)  # then unit length is sqrt of shares summing to 1
         return _l2_rows(out)
 
     def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
@@ -88,6 +94,14 @@ class Codebook:
         book.centers_ = centres
         book.sigma2_ = float(arrays[f"{prefix}sigma2"])
         return book
+
+
+def _with_place(rows: np.ndarray, place: np.ndarray, weight: float) -> np.ndarray:
+    """Rows with their item's place in the box appended (x 'weight'), so that a word is a
+    pattern at a place; items with an empty histogram stay all-zero (they vote nothing)."""
+    live = np.any(rows != 0, axis=1)
+    place = np.where(live[:, None], weight * place, 0.0).astype(rows.dtype)
+    return np.concatenate([rows, place], axis=1)
 
 
 def _l2_rows(x: np.ndarray) -> np.ndarray:
@@ -129,6 +143,9 @@ class FrameDescriptor:
         hog_mode: str = "block",
         sil_box: bool = True,
         box_weight: float = 1.0,
+        fc_place: float = 0.0,
+        hog_place: float = 0.0,
+        norm: str = "l2",
         codebook_rows: int = 60_000,
         codebook_frames: int = 10_000,
         kmeans_iter: int = 30,
@@ -146,6 +163,9 @@ class FrameDescriptor:
         self.hog_mode = hog_mode
         self.sil_box = sil_box
         self.box_weight = box_weight
+        self.fc_place = fc_place
+        self.hog_place = hog_place
+        self.norm = norm
         self.codebook_rows = codebook_rows
         self.codebook_frames = codebook_frames
         self.kmeans_iter = kmeans_iter
@@ -153,7 +173,8 @@ class FrameDescriptor:
 
     PARAMS = (
         "kind", "n_fc", "n_hog", "n_sil", "votes", "fc_radius", "fc_inner", "sc_inner",
-        "sc_outer", "hog_mode", "sil_box", "box_weight", "codebook_rows", "codebook_frames",
+        "sc_outer", "hog_mode", "sil_box", "box_weight", "fc_place", "hog_place", "norm",
+        "codebook_rows", "codebook_frames",
         "kmeans_iter", "random_state",
     )  # fmt: skip
 
@@ -180,6 +201,10 @@ class FrameDescriptor:
             )
         if self.hog_mode not in HOG_MODES:
             raise ValueError(f"hog_mode must be frame or block, not {self.hog_mode!r}")
+        if self.norm not in NORMS:
+            raise ValueError(f"norm must be l2 or hellinger, not {self.norm!r}")
+        if self.fc_place < 0 or self.hog_place < 0:
+            raise ValueError("fc_place and hog_place must be >= 0")
         if min(self.n_fc, self.n_hog, self.n_sil, self.votes) < 1:
             raise ValueError("codebook sizes and votes must be at least 1")
         if not (0 < self.fc_inner < 1 and self.fc_radius > 0 and 0 < self.sc_inner < self.sc_outer):
@@ -190,7 +215,7 @@ class FrameDescriptor:
     def _fc_rows(self, features: FeatureSet, frames: np.ndarray):
         radius = self.fc_radius * features.box[frames, 3].astype(np.float64)
         radius = np.where(radius > 0, radius, 1.0)
-        return feature_context(
+        rows, owner = feature_context(
             features.marker_xy,
             features.marker_class,
             features.marker_offsets,
@@ -198,6 +223,15 @@ class FrameDescriptor:
             radius,
             self.fc_inner,
         )
+        if self.fc_place <= 0:
+            return rows, owner
+        offsets = features.marker_offsets
+        index = np.concatenate([np.arange(offsets[f], offsets[f + 1]) for f in frames] + [[]])
+        box = features.box[frames].astype(np.float64)[owner]
+        height = np.where(box[:, 3] > 0, box[:, 3], 1.0)
+        xy = features.marker_xy[index.astype(np.int64)].astype(np.float64)
+        place = (xy - box[:, :2]) / height[:, None]
+        return _with_place(rows, place, self.fc_place), owner
 
     def _sil_rows(self, features: FeatureSet, frames: np.ndarray):
         return shape_context(
@@ -210,7 +244,19 @@ class FrameDescriptor:
             rows = _l2_rows(hog.reshape(len(frames), -1)).astype(np.float32)
             return rows, np.arange(len(frames))
         blocks = hog.reshape(-1, hog.shape[-1])
-        return blocks, np.repeat(np.arange(len(frames)), hog.shape[1] * hog.shape[2])
+        owner = np.repeat(np.arange(len(frames)), hog.shape[1] * hog.shape[2])
+        if self.hog_place <= 0:
+            return blocks, owner
+        n_rows, n_cols = hog.shape[1:3]
+        row, col = np.meshgrid(np.arange(n_rows), np.arange(n_cols), indexing="ij")
+        # The grid spans the box; a block's centre as (x, y) fractions of the box's height.
+        aspect = features.box[frames, 2].astype(np.float64) / np.maximum(
+            features.box[frames, 3].astype(np.float64), 1e-9
+        )
+        x = (col.ravel() + 0.5) / n_cols * aspect[:, None]
+        y = np.broadcast_to((row.ravel() + 0.5) / n_rows, x.shape)
+        place = np.stack([x.ravel(), y.ravel()], axis=1)
+        return _with_place(blocks, place, self.hog_place), owner
 
     def _rows(self, part: str, features: FeatureSet, frames: np.ndarray):
         return {"fc": self._fc_rows, "hog": self._hog_rows, "sil": self._sil_rows}[part](
@@ -281,7 +327,7 @@ class FrameDescriptor:
         parts = []
         for part in self.parts:
             rows, owner = self._rows(part, features, frames)
-            parts.append(self.codebooks_[part].vote(rows, owner, len(frames)))
+            parts.append(self.codebooks_[part].vote(rows, owner, len(frames), self.norm))
         if self.uses_box:
             parts.append(self.box_weight * box_values(features.box[frames], features.frame_size))
         return np.concatenate(parts, axis=1)
