@@ -171,13 +171,13 @@ def two_places(n_random=20) -> FeatureSet:
 def test_spatial_words_tell_one_pattern_at_two_places_apart(norm):
     features = two_places()
     a, b = features.n_frames - 2, features.n_frames - 1
-    small = {"n_fc": 16, "n_hog": 8, "norm": norm}
+    small = {"n_fc": 16, "n_hog": 8, "norm": norm, "fc_place": 0.0, "hog_place": 0.0}
     for part, weight, columns in (
         ("fc_place", 0.3, slice(0, 16)),
         ("hog_place", 0.5, slice(16, 24)),
     ):
         bag = FrameDescriptor(kind="fc+hog", **small).fit(features).transform(features)
-        placed_d = FrameDescriptor(kind="fc+hog", **{part: weight}, **small).fit(features)
+        placed_d = FrameDescriptor(kind="fc+hog", **{**small, part: weight}).fit(features)
         placed = placed_d.transform(features)
         # Without places the two frames' words are the same; with them they differ.
         np.testing.assert_allclose(bag[a, columns], bag[b, columns], atol=1e-12)

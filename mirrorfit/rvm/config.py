@@ -29,9 +29,9 @@ class DescriptorConfig:
     hog_mode: str = "block"  # block: each block's 36 bins vote | frame: the whole 16x16x36 grid
     sil_box: bool = True  # the silhouette baseline also gets the 4 box values
     box_weight: float = 1.0  # scale of the box values against the unit-length histograms
-    fc_place: float = 0.0  # weight of each marker's place in the box ((x, y) - box corner) /
-    # box height, appended to its FC histogram before quantising; 0: a bag of words
-    hog_place: float = 0.0  # the same for each HOG block's centre (hog_mode block)
+    fc_place: float = 0.3  # weight of each marker's place in the box ((x, y) - box corner) /
+    # box height, appended to its FC histogram before quantising; 0: a bag of words (older)
+    hog_place: float = 0.4  # the same for each HOG block's centre (hog_mode block)
     norm: str = "l2"  # codebook votes: l2 (divided by their length) | hellinger (sqrt shares)
     codebook_rows: int = 60000  # histograms at most (drawn at random) per codebook's k-means
     codebook_frames: int = 10000  # frames at most those are drawn from

@@ -9,6 +9,14 @@
   (benchmarks/tune_rvm.py, 5626 training frames, 2029 validation frames of two held-out
   styles, S = 1000), blocks regressed better: HOG alone 7.13 against 7.34 degrees mean
   angle error, fc+hog 6.52 against 6.87 (mean training pose: 7.75), and describe 4x faster.
+- Spatial words (fc_place, hog_place > 0): each marker's place in the box, ((x, y) - box
+  corner) / box height, and each HOG block's centre (the same units), times the weight, are
+  appended to its histogram before k-means and voting, so a word is "this pattern at this
+  place in the body", not a bag of words without layout; 0 gives the bag. Measured as above
+  (features_cur.npz, S = 1000, kernel width 1 x median): fc+hog 6.63 deg (bag) against
+  6.51 (fc_place 0.3; 0.15 and 0.6: 6.52) and 6.57 (fc_place 0.3, hog_place 0.4); HOG
+  alone 7.16 (bag), 7.06 / 7.07 / 7.03 (hog_place 0.2 / 0.4 / 1.0); with width_scale 0.7,
+  fc+hog 6.45 (fc_place 0.3) and 6.40 (and hog_place 0.4). Silhouette: 6.72.
 - Box: the silhouette's centre relative to the frame and its width and height relative
   to the frame height (4 values).
 - Silhouette: shape contexts of the contour samples, quantised into n_sil centres.
@@ -17,8 +25,11 @@ Soft votes: a row's weight for its k-th nearest centre is exp(-(d_k^2 - d_1^2) /
 s^2 the codebook's mean squared quantisation error on its training rows, and the row's
 weights sum to 1. Unlike votes by rank, these change continuously as a histogram moves
 between centres, so nearby poses get nearby descriptors (what a kernel regressor needs).
-Each part is L2-normalised. All coordinates are divided by the box (or the contour's mean
-point distance), so the descriptor does not depend on the frame's size.
+Each part is L2-normalised (norm "l2"), or "hellinger": the square roots of the votes'
+shares (measured: 6.62 deg at fc_place 0.3, hog_place 1.0, against l2's 6.51 / 6.57 at
+fc_place 0.3 and hog_place 0 / 0.4; not the default). All coordinates are divided by the
+box (or the contour's mean point distance), so the descriptor does not depend on the
+frame's size.
 """
 
 import json
@@ -143,8 +154,8 @@ class FrameDescriptor:
         hog_mode: str = "block",
         sil_box: bool = True,
         box_weight: float = 1.0,
-        fc_place: float = 0.0,
-        hog_place: float = 0.0,
+        fc_place: float = 0.3,
+        hog_place: float = 0.4,
         norm: str = "l2",
         codebook_rows: int = 60_000,
         codebook_frames: int = 10_000,
