@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 
@@ -187,3 +189,16 @@ def test_spatial_words_tell_one_pattern_at_two_places_apart(norm):
         np.testing.assert_allclose(placed_d.transform(scaled(features, 2.0)), placed, atol=1e-9)
         restored = FrameDescriptor.from_arrays(placed_d.to_arrays())
         np.testing.assert_array_equal(restored.transform(features), placed)
+
+
+def test_a_model_saved_before_spatial_words_loads_as_a_bag_of_words():
+    features = random_features(n_frames=12, seed=4, empty=())
+    small = {"n_fc": 8, "n_hog": 4, "fc_place": 0.0, "hog_place": 0.0}
+    bag = FrameDescriptor(kind="fc+hog", **small).fit(features)
+    arrays = bag.to_arrays()
+    params = json.loads(str(arrays["params"]))
+    for key in ("fc_place", "hog_place", "norm"):
+        del params[key]
+    arrays["params"] = np.array(json.dumps(params))
+    old = FrameDescriptor.from_arrays(arrays)
+    np.testing.assert_array_equal(old.transform(features), bag.transform(features))

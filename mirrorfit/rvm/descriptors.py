@@ -357,7 +357,10 @@ class FrameDescriptor:
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "FrameDescriptor":
-        descriptor = cls(**json.loads(str(arrays["params"])))
+        params = json.loads(str(arrays["params"]))
+        # Models saved before spatial words and norms were bags of words with l2 votes.
+        params = {"fc_place": 0.0, "hog_place": 0.0, "norm": "l2", **params}
+        descriptor = cls(**params)
         descriptor._validate()
         descriptor.codebooks_ = {
             part: Codebook.from_arrays(arrays, f"{part}_", descriptor.votes)
