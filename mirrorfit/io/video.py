@@ -12,6 +12,7 @@ skips two full-frame colour conversions and moves half the bytes through the pip
 import os
 import tempfile
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -184,3 +185,36 @@ def video_fps(source: str | Path) -> float | None:
     except (OSError, RuntimeError, StopIteration) as exc:
         raise InputError(source, f"not a readable video ({exc})") from None
     return float(meta.get("fps") or 0.0) or None
+
+
+@dataclass
+class VideoInfo:
+    n_frames: int
+    size: tuple[int, int]  # width, height
+    fps: float | None  # None for a folder of images
+
+
+def probe_video(source: str | Path) -> VideoInfo:
+    """Frame count, size and rate of a video file or an image folder, without decoding it."""
+    source = Path(source)
+    if source.is_dir():
+        files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not files:
+            raise InputError(source, "no PNG or JPEG frames in this folder")
+        first = cv2.imread(str(files[0]), cv2.IMREAD_COLOR)
+        if first is None:
+            raise InputError(files[0], "not a readable image")
+        return VideoInfo(len(files), (first.shape[1], first.shape[0]), None)
+    if not source.is_file():
+        raise InputError(source, "no such video file or frame folder")
+    try:
+        reader = imageio_ffmpeg.read_frames(str(source))
+        meta = next(reader)
+        reader.close()
+        n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(source))
+    except (OSError, RuntimeError, StopIteration) as exc:
+        text = str(exc).strip().splitlines()
+        raise InputError(source, f"not a readable video ({text[0] if text else exc})") from None
+    if n_frames < 1:
+        raise InputError(source, "the video has no frames")
+    return VideoInfo(int(n_frames), tuple(int(v) for v in meta["size"]), meta.get("fps") or None)

@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
-import imageio_ffmpeg
 import numpy as np
 
 from mirrorfit.composite.blend import over_i420
@@ -36,19 +35,12 @@ from mirrorfit.io.camera import Camera, read_camera
 from mirrorfit.io.cloth import read_cloth
 from mirrorfit.io.features import FeatureSet, read_features
 from mirrorfit.io.masks import mask_indices, mask_name, read_mask
-from mirrorfit.io.video import IMAGE_SUFFIXES, VideoWriter, read_frames
+from mirrorfit.io.video import VideoInfo, VideoWriter, probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.skeleton.model import Motion
 
 CHUNK_FRAMES = 32  # poses skinned per batch: memory stays flat whatever the clip length
 RATE_TOLERANCE = 0.01  # relative frame-rate difference accepted between video, cloth and pose
-
-
-@dataclass
-class VideoInfo:
-    n_frames: int
-    size: tuple[int, int]  # width, height
-    fps: float | None  # None for a folder of images
 
 
 @dataclass
@@ -64,32 +56,6 @@ class CompositeReport:
     @property
     def frames_per_second(self) -> float:
         return self.n_frames / max(self.seconds.get("frames", 0.0), 1e-9)
-
-
-def probe_video(source: str | Path) -> VideoInfo:
-    """Frame count, size and rate of a video file or an image folder, without decoding it."""
-    source = Path(source)
-    if source.is_dir():
-        files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        if not files:
-            raise InputError(source, "no PNG or JPEG frames in this folder")
-        first = cv2.imread(str(files[0]), cv2.IMREAD_COLOR)
-        if first is None:
-            raise InputError(files[0], "not a readable image")
-        return VideoInfo(len(files), (first.shape[1], first.shape[0]), None)
-    if not source.is_file():
-        raise InputError(source, "no such video file or frame folder")
-    try:
-        reader = imageio_ffmpeg.read_frames(str(source))
-        meta = next(reader)
-        reader.close()
-        n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(source))
-    except (OSError, RuntimeError, StopIteration) as exc:
-        text = str(exc).strip().splitlines()
-        raise InputError(source, f"not a readable video ({text[0] if text else exc})") from None
-    if n_frames < 1:
-        raise InputError(source, "the video has no frames")
-    return VideoInfo(int(n_frames), tuple(int(v) for v in meta["size"]), meta.get("fps") or None)
 
 
 def read_marker_features(path: str | Path, n_frames: int) -> FeatureSet:

@@ -27,7 +27,7 @@ from mirrorfit.io.bvh import write_bvh
 from mirrorfit.io.camera import Camera, read_camera
 from mirrorfit.io.features import FeatureSet, FrameFeatures, read_features
 from mirrorfit.io.masks import mask_indices, mask_name, read_mask
-from mirrorfit.io.video import IMAGE_SUFFIXES, read_frames
+from mirrorfit.io.video import probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.reconstruct.config import ReconstructConfig
 from mirrorfit.reconstruct.fill import frame_ranges, nearest_valid
@@ -240,15 +240,6 @@ def _read_mask(path: Path) -> np.ndarray:
     return cv2.threshold(image, 127, 255, cv2.THRESH_BINARY)[1]
 
 
-def _count_frames(video: Path) -> int:
-    if video.is_dir():
-        return sum(p.suffix.lower() in IMAGE_SUFFIXES for p in video.iterdir())
-    try:
-        return int(imageio_ffmpeg.count_frames_and_secs(str(video))[0])
-    except (OSError, RuntimeError) as exc:
-        raise InputError(video, f"not a readable video ({str(exc).splitlines()[0]})") from None
-
-
 def _check_camera(camera: Camera, frame_size: tuple[int, int], where: Path) -> None:
     if tuple(camera.image_size) != tuple(frame_size):
         raise InputError(
@@ -308,7 +299,7 @@ def run(
             feature_set = _skin_from_video(stream, feature_set, model, config)
         else:
             fps = feature_set.fps  # describe read it from this video
-            n_video = _count_frames(video)
+            n_video = probe_video(video).n_frames
             if n_video != feature_set.n_frames:
                 raise InputError(
                     video, f"has {n_video} frames but the features {feature_set.n_frames}"

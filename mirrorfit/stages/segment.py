@@ -13,13 +13,10 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
-import imageio_ffmpeg
-
 from mirrorfit.errors import InputError
 from mirrorfit.io.atomic import atomic_dir
 from mirrorfit.io.masks import write_mask
-from mirrorfit.io.video import IMAGE_SUFFIXES, read_frames
+from mirrorfit.io.video import probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import SegmentConfig
 from mirrorfit.segment.model import load_model
@@ -35,34 +32,6 @@ class SegmentReport:
     seconds: float
     frames_per_second: float
     parts: dict = field(default_factory=dict)  # CPU seconds per frame of the solver's parts
-
-
-def video_frame_count(video: Path) -> int:
-    """Frames in a video file (from its duration and rate) or an image folder."""
-    return video_info(video)[0]
-
-
-def video_info(video: Path) -> tuple[int, tuple[int, int] | None]:
-    """(frames, (width, height)) of a video file or an image folder, without decoding."""
-    if video.is_dir():
-        files = sorted(p for p in video.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        if not files:
-            raise InputError(video, "no PNG or JPEG frames in this folder")
-        first = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED)
-        if first is None:
-            raise InputError(files[0], "not a readable image")
-        return len(files), (first.shape[1], first.shape[0])
-    if not video.is_file():
-        raise InputError(video, "no such video file or frame folder")
-    try:
-        reader = imageio_ffmpeg.read_frames(str(video))
-        meta = next(reader)
-        reader.close()
-    except (OSError, RuntimeError, StopIteration) as exc:
-        raise InputError(video, f"not a readable video ({str(exc).splitlines()[0]})") from None
-    fps, duration = float(meta.get("fps") or 0), float(meta.get("duration") or 0)
-    size = meta.get("size")
-    return max(1, round(fps * duration)), (int(size[0]), int(size[1])) if size else None
 
 
 _FRAMES = re.compile(r"^\s*(\d*)\s*:\s*(\d*)\s*$")
@@ -145,7 +114,8 @@ def run(
             f"the model has no tables at scale 1/{missing[0]} "
             f"(it has {', '.join(f'1/{s}' for s in sorted(model.tables))})",
         )
-    n_video, size = video_info(video)
+    info = probe_video(video)
+    n_video, size = info.n_frames, info.size
     start, stop = frame_range(frames, n_video, video)
     if size is None:
         first = next(iter(read_frames(video)))

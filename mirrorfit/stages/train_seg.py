@@ -11,12 +11,12 @@ from mirrorfit import __version__
 from mirrorfit.config import to_dict
 from mirrorfit.errors import InputError
 from mirrorfit.io.masks import mask_indices, mask_name
-from mirrorfit.io.video import read_frames
+from mirrorfit.io.video import probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import TablesConfig
 from mirrorfit.segment.model import save_model
 from mirrorfit.segment.tables import SegmentationTables
-from mirrorfit.stages.segment import frame_range, video_frame_count
+from mirrorfit.stages.segment import frame_range
 
 MIN_SUCCESSIVE = 3  # T needs a frame and its two predecessors
 
@@ -77,7 +77,7 @@ def run(
     config.validate()
     video, masks = Path(video), Path(masks)
     t0 = time.perf_counter()
-    n_video = video_frame_count(video)
+    n_video = probe_video(video).n_frames
     start, stop = frame_range(frames, n_video, video)
     indices = [i for i in mask_indices(masks) if start <= i < stop]
     run_start, run_length = longest_run(indices)
