@@ -13,6 +13,7 @@ import numpy as np
 
 from mirrorfit import __version__
 from mirrorfit.errors import InputError
+from mirrorfit.io.artifact import read_artifact
 from mirrorfit.io.atomic import atomic_dir, atomic_file
 
 CLOTH_FORMAT = "mirrorfit.cloth"
@@ -61,18 +62,7 @@ def write_cloth(
 
 def read_cloth(path: str | Path) -> dict:
     """The arrays of a cloth.npz, checked; `config` comes back as a dict."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise InputError(path, f"not a readable npz file ({exc})") from None
-    if str(arrays.get("format", "")) != CLOTH_FORMAT:
-        raise InputError(path, f"not a cloth file (format {arrays.get('format')!s})")
-    version = int(arrays.get("format_version", 0))
-    if version > CLOTH_FORMAT_VERSION:
-        raise InputError(path, f"cloth format_version {version} is newer than this mirrorfit")
+    arrays = read_artifact(path, CLOTH_FORMAT, CLOTH_FORMAT_VERSION, "a cloth file")
     missing = [k for k in _REQUIRED if k not in arrays]
     if missing:
         raise InputError(path, f"cloth file lacks {', '.join(missing)}")

@@ -6,7 +6,6 @@ array of F + 1 entries, so frame i's rows are `offsets[i]:offsets[i + 1]`.
 
 import json
 import tempfile
-import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,6 +14,7 @@ import numpy as np
 
 from mirrorfit import __version__
 from mirrorfit.errors import InputError
+from mirrorfit.io.artifact import read_artifact
 from mirrorfit.io.atomic import atomic_file
 from mirrorfit.io.cloth import write_npz_deterministic
 
@@ -254,21 +254,7 @@ _NO_HOG = np.zeros((HOG_GRID, HOG_GRID, HOG_BINS), np.float32)
 
 def read_features(path: str | Path) -> FeatureSet:
     """Load and check a features.npz; a wrong, newer or inconsistent file is an InputError."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise InputError(path, "no such features file") from None
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise InputError(path, f"not a readable npz file ({exc})") from None
-    fmt = str(arrays["format"]) if "format" in arrays else None
-    if fmt != FEATURES_FORMAT:
-        raise InputError(path, f"not a features file (format {fmt}, expected {FEATURES_FORMAT})")
-    version = int(arrays.get("format_version", 0))
-    if version > FEATURES_FORMAT_VERSION:
-        raise InputError(
-            path, f"features format_version {version} is newer than this mirrorfit reads"
-        )
+    arrays = read_artifact(path, FEATURES_FORMAT, FEATURES_FORMAT_VERSION, "a features file")
     _check(arrays, path)
     try:
         config = json.loads(str(arrays["config"])) if "config" in arrays else {}

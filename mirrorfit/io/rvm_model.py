@@ -8,13 +8,13 @@ classifier, skin_* (its arrays).
 """
 
 import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from mirrorfit import __version__
 from mirrorfit.errors import InputError
+from mirrorfit.io.artifact import read_artifact
 from mirrorfit.io.atomic import atomic_file
 from mirrorfit.io.cloth import write_npz_deterministic
 from mirrorfit.rvm.descriptors import FrameDescriptor
@@ -61,26 +61,7 @@ def _prefixed(arrays: dict, prefix: str) -> dict:
 
 def load_pose_model(path: str | Path) -> PoseModel:
     """The PoseModel in rvm.npz; a wrong, newer or broken file is an InputError."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise InputError(path, "no such model file") from None
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise InputError(path, f"not a readable npz file ({exc})") from None
-    fmt = str(arrays["format"]) if "format" in arrays else None
-    if fmt != RVM_FORMAT:
-        raise InputError(path, f"not an RVM pose model (format {fmt}, expected {RVM_FORMAT})")
-    try:
-        version = int(arrays.get("format_version", 0))
-    except (TypeError, ValueError):
-        raise InputError(path, "format_version is not a number") from None
-    if version > RVM_FORMAT_VERSION:
-        raise InputError(
-            path,
-            f"RVM model format_version {version} is newer than this mirrorfit reads "
-            f"({RVM_FORMAT_VERSION}); upgrade mirrorfit",
-        )
+    arrays = read_artifact(path, RVM_FORMAT, RVM_FORMAT_VERSION, "an RVM pose model")
     try:
         encoder = PoseEncoder.from_dict(json.loads(str(arrays["encoder"])))
         descriptor = FrameDescriptor.from_arrays(_prefixed(arrays, "descriptor_"))

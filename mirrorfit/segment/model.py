@@ -5,7 +5,6 @@ Holds `format`, `format_version`, `mirrorfit_version`, `config` (the TablesConfi
 """
 
 import json
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,6 +13,7 @@ import numpy as np
 from mirrorfit import __version__
 from mirrorfit.config import from_dict, to_dict
 from mirrorfit.errors import ConfigError, InputError
+from mirrorfit.io.artifact import read_artifact
 from mirrorfit.io.atomic import atomic_file
 from mirrorfit.io.cloth import write_npz_deterministic
 from mirrorfit.segment.config import TablesConfig
@@ -52,24 +52,7 @@ def save_model(path: str | Path, fitted: SegmentationTables, record: dict) -> Pa
 
 
 def load_model(path: str | Path) -> SegmentationModel:
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "no such model file")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise InputError(path, f"not a readable npz model ({exc})") from None
-    fmt = str(arrays.get("format", ""))
-    if fmt != SEG_FORMAT:
-        raise InputError(path, f"not a segmentation model (format {fmt or 'missing'!r})")
-    version = int(arrays.get("format_version", 0))
-    if version > SEG_FORMAT_VERSION:
-        raise InputError(
-            path,
-            f"segmentation format_version {version} is newer than this mirrorfit "
-            f"(reads up to {SEG_FORMAT_VERSION})",
-        )
+    arrays = read_artifact(path, SEG_FORMAT, SEG_FORMAT_VERSION, "a segmentation model")
     try:
         config = from_dict(TablesConfig, json.loads(str(arrays["config"])), f"{path} config")
         scales = [int(s) for s in arrays["scales"]]

@@ -27,6 +27,7 @@ import numpy as np
 
 from mirrorfit import __version__
 from mirrorfit.errors import InputError
+from mirrorfit.io.artifact import read_artifact
 
 MARKERS_FORMAT = "mirrorfit.markers"
 MARKERS_FORMAT_VERSION = 1
@@ -73,18 +74,7 @@ class MarkerTruthWriter:
 
 def read_markers(path: str | Path) -> dict:
     """The arrays of a markers.npz, checked; `config` comes back as a dict."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise InputError(path, f"not a readable npz file ({exc})") from None
-    if str(arrays.get("format", "")) != MARKERS_FORMAT:
-        raise InputError(path, f"not a markers file (format {arrays.get('format')!s})")
-    version = int(arrays.get("format_version", 0))
-    if version > MARKERS_FORMAT_VERSION:
-        raise InputError(path, f"markers format_version {version} is newer than this mirrorfit")
+    arrays = read_artifact(path, MARKERS_FORMAT, MARKERS_FORMAT_VERSION, "a markers file")
     missing = [k for k in _REQUIRED if k not in arrays]
     if missing:
         raise InputError(path, f"markers file lacks {', '.join(missing)}")
