@@ -59,6 +59,20 @@ def _normalised_rows(counts: np.ndarray) -> np.ndarray:
     return counts
 
 
+def _frame_rows(
+    offsets: np.ndarray, frames: np.ndarray, n_items: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ragged rows of `frames` (in order), each row's frame (position in `frames`), and
+    each item's position among those rows (-1 for items of other frames)."""
+    counts_per = offsets[frames + 1] - offsets[frames]
+    rows = np.concatenate([np.arange(offsets[f], offsets[f + 1]) for f in frames] + [[]])
+    rows = rows.astype(np.int64)
+    owner = np.repeat(np.arange(len(frames)), counts_per)
+    local = np.full(n_items, -1, dtype=np.int64)
+    local[rows] = np.arange(len(rows))
+    return rows, owner, local
+
+
 def feature_context(
     xy: np.ndarray,
     classes: np.ndarray,
@@ -74,12 +88,7 @@ def feature_context(
     3 colour of the neighbour, flattened as (radial, angular, colour).
     """
     frames = np.asarray(frames, dtype=np.int64)
-    counts_per = offsets[frames + 1] - offsets[frames]
-    rows = np.concatenate([np.arange(offsets[f], offsets[f + 1]) for f in frames] + [[]])
-    rows = rows.astype(np.int64)
-    owner = np.repeat(np.arange(len(frames)), counts_per)
-    local = np.full(len(xy), -1, dtype=np.int64)
-    local[rows] = np.arange(len(rows))
+    rows, owner, local = _frame_rows(offsets, frames, len(xy))
     i, j = _pairs(xy, offsets, frames, radius)
     if len(i) == 0:
         return np.zeros((len(rows), FC_BINS), np.float32), owner
@@ -104,12 +113,7 @@ def shape_context(
     Belongie et al.); 5 log-radius bins over [inner, outer] of it x 12 angle bins.
     """
     frames = np.asarray(frames, dtype=np.int64)
-    counts_per = offsets[frames + 1] - offsets[frames]
-    rows = np.concatenate([np.arange(offsets[f], offsets[f + 1]) for f in frames] + [[]])
-    rows = rows.astype(np.int64)
-    owner = np.repeat(np.arange(len(frames)), counts_per)
-    local = np.full(len(xy), -1, dtype=np.int64)
-    local[rows] = np.arange(len(rows))
+    rows, owner, local = _frame_rows(offsets, frames, len(xy))
     i, j = _pairs(xy, offsets, frames, np.full(len(frames), np.inf))
     if len(i) == 0:
         return np.zeros((len(rows), SC_BINS), np.float32), owner
