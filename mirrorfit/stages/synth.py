@@ -36,14 +36,7 @@ from mirrorfit.skeleton.kinematics import end_site_positions, forward_kinematics
 from mirrorfit.skeleton.model import POSITION_CHANNELS, Motion, Skeleton
 from mirrorfit.skeleton.resample import resample
 from mirrorfit.skeleton.roles import find_roles, require_roles
-from mirrorfit.synth.background import (
-    Flicker,
-    MovingObjects,
-    make_flicker,
-    make_objects,
-    plain_image,
-    room_image,
-)
+from mirrorfit.synth.background import Flicker, MovingObjects, make_scene
 from mirrorfit.synth.camera_fit import facing_direction, fit_camera
 from mirrorfit.synth.config import SynthConfig, parse_frames
 from mirrorfit.synth.framing import frame_subject
@@ -271,15 +264,10 @@ def plan_clip(pieces: Motion | list[SourcePiece], config: SynthConfig) -> Clip:
     pattern = make_suit_pattern(
         body.corner_uv_cm, body.face_chart, body.n_charts, config.suit, rng_suit
     )
-    if config.background == "plain":
-        backdrop = plain_image(config.size, config.scene.plain_rgb)
-    else:
-        backdrop = room_image(config.size, rng_room, config.scene.detail)
-    dynamic = config.background == "dynamic"
-    objects = None
-    if dynamic and config.scene.n_objects:
-        objects = make_objects(config.size, config.scene, pattern.palette_rgb, rng_objects)
-    flicker = make_flicker(config.scene.flicker if dynamic else 0.0, rng_flicker)
+    backdrop, objects, flicker = make_scene(
+        config.size, config.background, config.scene, pattern.palette_rgb,
+        rng_room, rng_objects, rng_flicker,
+    )  # fmt: skip
     return Clip(
         motion=motion,
         source_fps=source_fps,

@@ -26,7 +26,7 @@ from mirrorfit.render import FrameLook, renderer_name
 from mirrorfit.render.board_renderer import BoardRenderer
 from mirrorfit.stages.synth import MAX_PENDING, META_FORMAT, META_FORMAT_VERSION, SynthResult
 from mirrorfit.stages.synth import _versions as versions
-from mirrorfit.synth.background import make_flicker, make_objects, plain_image, room_image
+from mirrorfit.synth.background import make_scene
 from mirrorfit.synth.board import Board, board_camera, board_path, corner_truth
 from mirrorfit.synth.config import SynthConfig
 from mirrorfit.synth.lens import make_lens
@@ -92,16 +92,10 @@ def run(
     poses = board_path(board, camera, config.board, rng_path)
     corners_px, in_view = corner_truth(board, camera, poses)
     light = make_light(camera.center, config.light, rng_light)
-    if config.background == "plain":
-        backdrop = plain_image(config.size, config.scene.plain_rgb)
-    else:
-        backdrop = room_image(config.size, rng_room, config.scene.detail)
-    dynamic = config.background == "dynamic"
-    objects = None
-    if dynamic and config.scene.n_objects:
-        palette = suit_palette(config.suit)
-        objects = make_objects(config.size, config.scene, palette, rng_objects)
-    flicker = make_flicker(config.scene.flicker if dynamic else 0.0, rng_flicker)
+    backdrop, objects, flicker = make_scene(
+        config.size, config.background, config.scene, suit_palette(config.suit),
+        rng_room, rng_objects, rng_flicker,
+    )  # fmt: skip
     noise_seed = int(seeds.generate_state(1)[0])
     render_camera = camera if lens is None else lens.render_camera
     canvas = backdrop if lens is None else lens.pad_image(backdrop)

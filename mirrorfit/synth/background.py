@@ -216,3 +216,25 @@ def make_flicker(amplitude: float, rng: np.random.Generator) -> Flicker:
         phase=float(rng.uniform(0, 2 * np.pi)),
         jitter_seed=int(rng.integers(0, 2**31)),
     )
+
+
+def make_scene(
+    size: tuple[int, int],
+    background: str,
+    scene: SceneConfig,
+    palette_rgb: np.ndarray,
+    rng_room: np.random.Generator,
+    rng_objects: np.random.Generator,
+    rng_flicker: np.random.Generator,
+) -> tuple[np.ndarray, MovingObjects | None, Flicker]:
+    """The backdrop, the moving objects (dynamic only; some in the suit's palette) and the
+    flicker of a clip, for `background` in plain | static | dynamic."""
+    if background == "plain":
+        backdrop = plain_image(size, scene.plain_rgb)
+    else:
+        backdrop = room_image(size, rng_room, scene.detail)
+    dynamic = background == "dynamic"
+    objects = None
+    if dynamic and scene.n_objects:
+        objects = make_objects(size, scene, palette_rgb, rng_objects)
+    return backdrop, objects, make_flicker(scene.flicker if dynamic else 0.0, rng_flicker)
