@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from cli_helpers import one_error_line
 from click.testing import CliRunner
 
 from cli.main import main
@@ -97,13 +98,6 @@ def frames_of(path) -> np.ndarray:
 
 def changed(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.abs(a.astype(np.int16) - b.astype(np.int16)).max(axis=-1) > CHANGED
-
-
-def one_error_line(result) -> str:
-    lines = [line for line in result.output.splitlines() if line.strip()]
-    assert result.exit_code == 1, result.output
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
-    return lines[0]
 
 
 def projection_masks(clip, cloth_name) -> np.ndarray:

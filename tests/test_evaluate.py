@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import one_error_line
 from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
@@ -30,13 +31,6 @@ def truth(tmp_path_factory) -> tuple[Path, Motion]:
 
 def invoke(*args):
     return CliRunner().invoke(main, ["evaluate", *map(str, args)])
-
-
-def one_error_line(result) -> str:
-    lines = [line for line in result.output.splitlines() if line.strip()]
-    assert result.exit_code == 1, result.output
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
-    return lines[0]
 
 
 def column(skeleton: Skeleton, joint: str, channel: str) -> int:

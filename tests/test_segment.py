@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from cli_helpers import one_error_line
 from click.testing import CliRunner
 
 from cli.main import main
@@ -27,13 +28,6 @@ N_FRAMES = 30
 
 def invoke(*args):
     return CliRunner().invoke(main, [*map(str, args)])
-
-
-def one_error_line(result) -> str:
-    lines = [line for line in result.output.splitlines() if line.strip()]
-    assert result.exit_code == 1, result.output
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
-    return lines[0]
 
 
 @pytest.fixture(scope="module")

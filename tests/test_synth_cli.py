@@ -5,6 +5,7 @@ import json
 import tomllib
 
 import pytest
+from cli_helpers import one_error_line
 from click.testing import CliRunner
 
 from cli.main import main
@@ -26,13 +27,6 @@ def bvh(tmp_path_factory):
 
 def invoke(*args):
     return CliRunner().invoke(main, ["synth", *map(str, args)])
-
-
-def one_error_line(result) -> str:
-    lines = [line for line in result.output.splitlines() if line.strip()]
-    assert result.exit_code == 1, result.output
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
-    return lines[0]
 
 
 def test_runs_and_reports(bvh, tmp_path):

@@ -3,6 +3,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import one_error_line
 from click.testing import CliRunner
 
 from cli.main import main
@@ -165,13 +166,6 @@ def test_model_round_trip_same_predictions_and_format_refusals(tmp_path, small_c
         load_pose_model(tmp_path / "newer.npz")
     with pytest.raises(InputError, match="no such"):
         load_pose_model(tmp_path / "missing.npz")
-
-
-def one_error_line(result) -> str:
-    assert result.exit_code == 1, result.output
-    lines = [line for line in result.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
-    return lines[0]
 
 
 def test_bad_inputs_give_one_error_line_and_no_model(tmp_path):

@@ -1,8 +1,9 @@
 import cv2
 import numpy as np
 import pytest
+from cli_helpers import one_error_line
 from click.testing import CliRunner
-from test_train_rvm import make_clip, one_error_line
+from test_train_rvm import make_clip
 
 from cli.main import main
 from mirrorfit.io.features import read_features
