@@ -14,8 +14,9 @@ import numpy as np
 from mirrorfit.io.camera import Camera
 from mirrorfit.render import shaders
 from mirrorfit.render.context import create_context
+from mirrorfit.render.moving_objects import MovingObjects
 from mirrorfit.render.projection import gl_matrix_bytes, projection_from_K, view_from_Rt
-from mirrorfit.render.suit_renderer import OBJECT_FIELDS, FrameLook
+from mirrorfit.render.suit_renderer import FrameLook
 
 BOARD_VERTEX = """
 #version 330
@@ -94,12 +95,7 @@ class BoardRenderer:
         self.board_vbo = ctx.buffer(quad.tobytes())
         self.board_vao = ctx.vertex_array(self.board_prog, [(self.board_vbo, "2f", "in_xy")])
         self.scene_vao = ctx.vertex_array(self.scene_prog, [])
-        self.object_vbo = ctx.buffer(reserve=4 * OBJECT_FIELDS * 64, dynamic=True)
-        self.object_vao = ctx.vertex_array(
-            self.object_prog,
-            [(self.object_vbo, "4f 4f 4f/i", "in_geom", "in_color", "in_extra")],
-        )
-        self.object_prog["u_size"].value = (float(w), float(h))
+        self.objects = MovingObjects(ctx, self.object_prog, (w, h))
         backdrop = np.asarray(backdrop, dtype=np.uint8)
         if backdrop.shape != (h, w, 3):
             raise ValueError(f"backdrop must be {(h, w, 3)}, got {backdrop.shape}")
@@ -118,15 +114,6 @@ class BoardRenderer:
         )
         self.fbo = ctx.framebuffer([ctx.renderbuffer((w, h), 4)], ctx.depth_renderbuffer((w, h)))
 
-    def _upload_objects(self, objects: np.ndarray | None) -> int:
-        if objects is None or len(objects) == 0:
-            return 0
-        block = np.ascontiguousarray(objects, dtype=np.float32).reshape(-1, OBJECT_FIELDS)
-        if block.nbytes > self.object_vbo.size:
-            self.object_vbo.orphan(block.nbytes)
-        self.object_vbo.write(block.tobytes())
-        return len(block)
-
     def render_rgba(self, board_to_world: np.ndarray, look: FrameLook) -> np.ndarray:
         """(H, W, 4) uint8, row 0 = top: RGB, and alpha = board coverage (0 or 255)."""
         ctx = self.ctx
@@ -142,7 +129,7 @@ class BoardRenderer:
             prog["u_gain"].value = float(look.gain)
             prog["u_noise"].value = float(look.noise)
             prog["u_frame"].value = int(look.frame_index) & 0xFFFFFFFF
-        n_objects = self._upload_objects(look.objects)
+        n_objects = self.objects.upload(look.objects)
 
         self.fbo.use()
         self.fbo.clear(depth=1.0)
@@ -151,16 +138,7 @@ class BoardRenderer:
         self.board_vao.render(moderngl.TRIANGLES)
         self.scene_tex.use(0)
         self.scene_vao.render(moderngl.TRIANGLES, vertices=3)
-        if n_objects:
-            ctx.enable(moderngl.BLEND)
-            ctx.blend_func = (
-                moderngl.SRC_ALPHA,
-                moderngl.ONE_MINUS_SRC_ALPHA,
-                moderngl.ZERO,
-                moderngl.ONE,
-            )
-            self.object_vao.render(moderngl.TRIANGLES, vertices=6, instances=n_objects)
-            ctx.disable(moderngl.BLEND)
+        self.objects.draw(n_objects)
         ctx.disable(moderngl.DEPTH_TEST)
         w, h = self.size
         rgba = np.empty((h, w, 4), dtype=np.uint8)
@@ -180,15 +158,14 @@ class BoardRenderer:
         if self._owns_ctx:
             self.ctx.release()
             return
+        self.objects.release()
         for obj in (
             self.fbo,
             *self.fbo.color_attachments,
             self.fbo.depth_attachment,
             self.board_vao,
             self.scene_vao,
-            self.object_vao,
             self.board_vbo,
-            self.object_vbo,
             self.scene_tex,
             *self.programs,
         ):

@@ -28,10 +28,10 @@ import numpy as np
 from mirrorfit.io.camera import Camera
 from mirrorfit.render import shaders
 from mirrorfit.render.context import create_context
+from mirrorfit.render.moving_objects import MovingObjects
 from mirrorfit.render.projection import gl_matrix_bytes, projection_from_K, view_from_Rt
 
 BOX_VERTICES = 800  # vertices skinned on the CPU per frame to bound the body on screen
-OBJECT_FIELDS = 12  # per moving object: geom (4), colour + shape (4), pattern colour + pitch (4)
 
 
 @dataclass
@@ -173,12 +173,7 @@ class SuitRenderer:
             ],
         )
         self.scene_vao = ctx.vertex_array(self.scene_prog, [])
-        self.object_vbo = ctx.buffer(reserve=4 * OBJECT_FIELDS * 64, dynamic=True)
-        self.object_vao = ctx.vertex_array(
-            self.object_prog,
-            [(self.object_vbo, "4f 4f 4f/i", "in_geom", "in_color", "in_extra")],
-        )
-        self.object_prog["u_size"].value = (float(w), float(h))
+        self.objects = MovingObjects(ctx, self.object_prog, (w, h))
 
         self.skin_tex = ctx.texture((4, self.n_influences), 4, dtype="f4")
         self.skin_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
@@ -252,15 +247,6 @@ class SuitRenderer:
             return None
         return (x0, y0, x1 - x0, y1 - y0)
 
-    def _upload_objects(self, objects: np.ndarray | None) -> int:
-        if objects is None or len(objects) == 0:
-            return 0
-        block = np.ascontiguousarray(objects, dtype=np.float32).reshape(-1, OBJECT_FIELDS)
-        if block.nbytes > self.object_vbo.size:
-            self.object_vbo.orphan(block.nbytes)
-        self.object_vbo.write(block.tobytes())
-        return len(block)
-
     def render_rgba(self, skin_matrices: np.ndarray, look: FrameLook) -> np.ndarray:
         """(H, W, 4) uint8, row 0 = top: RGB, and alpha = the body's share of the pixel (0..255).
 
@@ -279,7 +265,7 @@ class SuitRenderer:
             prog["u_gain"].value = float(look.gain)
             prog["u_noise"].value = float(look.noise)
             prog["u_frame"].value = int(look.frame_index) & 0xFFFFFFFF
-        n_objects = self._upload_objects(look.objects)
+        n_objects = self.objects.upload(look.objects)
 
         self.fbo.scissor = None
         self._draw(self.fbo, n_objects)
@@ -327,17 +313,7 @@ class SuitRenderer:
         ctx.disable(moderngl.CULL_FACE)
         self.scene_tex.use(2)
         self.scene_vao.render(moderngl.TRIANGLES, vertices=3)
-        if n_objects:
-            ctx.enable(moderngl.BLEND)
-            # Colour blends by the object's edge coverage; alpha (body coverage) is kept.
-            ctx.blend_func = (
-                moderngl.SRC_ALPHA,
-                moderngl.ONE_MINUS_SRC_ALPHA,
-                moderngl.ZERO,
-                moderngl.ONE,
-            )
-            self.object_vao.render(moderngl.TRIANGLES, vertices=6, instances=n_objects)
-            ctx.disable(moderngl.BLEND)
+        self.objects.draw(n_objects)
         ctx.disable(moderngl.DEPTH_TEST)
 
     def mask_from_coverage(self, rgba: np.ndarray) -> np.ndarray:
@@ -372,8 +348,9 @@ class SuitRenderer:
         fbos = [self.fbo] + ([self.msaa_fbo] if self.msaa_fbo is not None else [])
         attachments = [a for f in fbos for a in (*f.color_attachments, f.depth_attachment)]
         fbos.append(self.colour_fbo)  # shares the first framebuffer's attachments
-        vaos = (self.body_vao, self.scene_vao, self.object_vao)
-        buffers = (self.body_vbo, self.object_vbo)
+        self.objects.release()
+        vaos = (self.body_vao, self.scene_vao)
+        buffers = (self.body_vbo,)
         textures = (self.skin_tex, self.layout_tex, self.scene_tex)
         for obj in (*fbos, *attachments, *vaos, *buffers, *textures, *self.programs):
             obj.release()

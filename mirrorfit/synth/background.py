@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from mirrorfit.render.suit_renderer import OBJECT_FIELDS
+from mirrorfit.render.moving_objects import OBJECT_FIELDS
 from mirrorfit.synth.config import SceneConfig
 
 
