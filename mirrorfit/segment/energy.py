@@ -104,6 +104,8 @@ def solve(
     cost: the F - B unaries of the node pixels, in the order of np.flatnonzero(nodes).
     """
     h, w = nodes.shape
+    if nodes.all():
+        return _solve_grid(lt, feats, cost.reshape(h, w), connectivity, seconds)
     pix = np.flatnonzero(nodes)
     n = len(pix)
     labels = fixed.copy()
@@ -169,4 +171,48 @@ def solve(
         seconds["graph"] = seconds.get("graph", 0.0) + t1 - t0
         seconds["maxflow"] = seconds.get("maxflow", 0.0) + t2 - t1
         seconds["nodes"] = seconds.get("nodes", 0.0) + n
+    return labels
+
+
+def _structure(dy: int, dx: int) -> np.ndarray:
+    """PyMaxflow's grid structure of one edge from a pixel to its neighbour (dy, dx)."""
+    structure = np.zeros((3, 3), np.float64)
+    structure[1 + dy, 1 + dx] = 1
+    return structure
+
+
+def _solve_grid(
+    lt: LevelTables,
+    feats: FrameFeatures,
+    cost: np.ndarray,
+    connectivity: int,
+    seconds: dict[str, float] | None,
+) -> np.ndarray:
+    """`solve` where every pixel of the image is a node: the graph is a grid, built by
+    PyMaxflow's grid calls from dense per-direction weight images."""
+    h, w = cost.shape
+    cost = cost.astype(np.float64)
+    edges = []
+    for dy, dx in DIRECTIONS[: 2 if connectivity == 4 else 4] if lt.use["N"] else ():
+        scale = 1.0 if dy == 0 or dx == 0 else 1.0 / np.sqrt(2.0)
+        diff, p, q = feats.difference_dense(dy, dx)
+        cost[p] += scale * lt.edge_p[diff]
+        cost[q] += scale * lt.edge_q[diff]
+        weights = np.zeros((h, w), np.float64)
+        weights[p] = scale * lt.edge[diff]
+        edges.append((weights, _structure(dy, dx)))
+    t0 = time.perf_counter()
+    graph = maxflow.Graph[float](h * w, len(edges) * h * w)
+    ids = graph.add_grid_nodes((h, w))
+    for weights, structure in edges:
+        graph.add_grid_edges(ids, weights=weights, structure=structure, symmetric=False)
+    graph.add_grid_tedges(ids, np.maximum(cost, 0), np.maximum(-cost, 0))
+    t1 = time.perf_counter()
+    graph.maxflow()
+    labels = graph.get_grid_segments(ids).astype(np.uint8)
+    if seconds is not None:
+        t2 = time.perf_counter()
+        seconds["graph"] = seconds.get("graph", 0.0) + t1 - t0
+        seconds["maxflow"] = seconds.get("maxflow", 0.0) + t2 - t1
+        seconds["nodes"] = seconds.get("nodes", 0.0) + h * w
     return labels

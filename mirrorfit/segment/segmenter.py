@@ -15,7 +15,7 @@ import numpy as np
 from mirrorfit.segment.config import SegmentConfig, TablesConfig
 from mirrorfit.segment.energy import LevelTables, solve, unary
 from mirrorfit.segment.features import FrameFeatures, Quantiser, scaled, scaled_labels
-from mirrorfit.segment.postprocess import fill_holes, largest_component
+from mirrorfit.segment.postprocess import clean, largest_component
 
 
 def _full_box(scale: int, box) -> tuple[slice, slice]:
@@ -147,13 +147,11 @@ class Segmenter:
                 break
             labels, box = self._refine(frame, labels, cfg.scales[level], scale, cfg.band_px[level])
             t = time.perf_counter()
-        if cfg.largest_component and len(cfg.scales) > 1 and labels.any():
-            labels[box] = largest_component(np.ascontiguousarray(labels[box]))
         mask = labels if labels.shape == (h, w) else np.zeros((h, w), np.uint8)
-        if cfg.fill_holes_max_area > 0 and mask.any():
-            mask[box] = fill_holes(
-                np.ascontiguousarray(mask[box]), int(cfg.fill_holes_max_area * h * w)
-            )
+        if mask.any():
+            keep = cfg.largest_component and len(cfg.scales) > 1
+            holes = int(cfg.fill_holes_max_area * h * w)
+            mask[box] = clean(np.ascontiguousarray(mask[box]), keep, holes)
         past = _Past(frame, mask, self._gray_now)
         if mask.any():
             x, y, bw, bh = cv2.boundingRect(np.ascontiguousarray(mask[box]))
