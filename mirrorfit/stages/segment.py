@@ -13,6 +13,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import imageio_ffmpeg
+
 from mirrorfit.errors import InputError
 from mirrorfit.io.atomic import atomic_dir
 from mirrorfit.io.masks import write_mask
@@ -58,9 +60,9 @@ def frame_range(frames: str | None, n_frames: int, video: Path) -> tuple[int, in
 
 
 class _Decoder(threading.Thread):
-    """Decodes frames start..stop-1 into a bounded queue."""
+    """Decodes frames start..stop-1 (stop None: to the end, until told) into a bounded queue."""
 
-    def __init__(self, video: Path, start: int, stop: int, depth: int):
+    def __init__(self, video: Path, start: int, stop: int | None, depth: int):
         super().__init__(daemon=True)
         self.video, self.start_index, self.stop_index = video, start, stop
         self.frames: queue.Queue = queue.Queue(maxsize=depth)
@@ -69,7 +71,8 @@ class _Decoder(threading.Thread):
     def run(self) -> None:
         try:
             for index, frame in enumerate(read_frames(self.video)):
-                if self.cancelled.is_set() or index >= self.stop_index:
+                stop = self.stop_index
+                if self.cancelled.is_set() or (stop is not None and index >= stop):
                     break
                 if index >= self.start_index:
                     self._put((index, frame))
@@ -95,6 +98,31 @@ class _Decoder(threading.Thread):
             yield item
 
 
+def _count_frames(video: Path) -> tuple[int, tuple[int, int] | None]:
+    """The frame count of a video file (one ffmpeg pass that copies the stream, no decoding;
+    the decoder tells the size) or of a frame folder (with its size)."""
+    if video.is_dir():
+        info = probe_video(video)
+        return info.n_frames, info.size
+    if not video.is_file():
+        raise InputError(video, "no such video file or frame folder")
+    try:
+        n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(video))
+    except (OSError, RuntimeError) as exc:
+        text = str(exc).strip().splitlines()
+        raise InputError(video, f"not a readable video ({text[0] if text else exc})") from None
+    if n_frames < 1:
+        raise InputError(video, "the video has no frames")
+    return int(n_frames), None
+
+
+def _first_frame(frames: str | None) -> int:
+    """The A of --frames A:B, before the video's length is known (0 where it cannot tell;
+    frame_range checks the whole option once the probe has counted the frames)."""
+    m = _FRAMES.match(frames or ":")
+    return int(m.group(1)) if m and m.group(1) else 0
+
+
 def run(
     video: str | Path,
     model_path: str | Path,
@@ -114,35 +142,39 @@ def run(
             f"the model has no tables at scale 1/{missing[0]} "
             f"(it has {', '.join(f'1/{s}' for s in sorted(model.tables))})",
         )
-    info = probe_video(video)
-    n_video, size = info.n_frames, info.size
-    start, stop = frame_range(frames, n_video, video)
-    if size is None:
-        first = next(iter(read_frames(video)))
-        size = (first.shape[1], first.shape[0])
-        del first
-    if size != tuple(model.frame_size):
-        raise InputError(
-            video,
-            f"frames are {size[0]}x{size[1]}, the model {model_path} was trained on "
-            f"{model.frame_size[0]}x{model.frame_size[1]}",
-        )
-    segmenter = Segmenter(model.tables, model.config, config)
-    t0 = time.perf_counter()
-    decoder = _Decoder(video, start, stop, config.queue_frames)
+    # The decoder starts at once: its ffmpeg opens the video while the probe runs.
+    first_index = _first_frame(frames)
+    decoder = _Decoder(video, first_index, None, config.queue_frames)
+    decoder.start()
     done = 0
-    with atomic_dir(out) as tmp, ThreadPoolExecutor(config.writer_threads) as writers:
-        pending = []
-        decoder.start()
-        wait = write_wait = 0.0
-        try:
-            frames_in = iter(decoder)
-            while True:
+    try:
+        n_video, size = _count_frames(video)
+        start, stop = frame_range(frames, n_video, video)
+        decoder.stop_index = stop
+        frames_in = iter(decoder)
+        first = next(frames_in, None)
+        if size is None and first is not None:
+            size = (first[1].shape[1], first[1].shape[0])
+        if size != tuple(model.frame_size):
+            raise InputError(
+                video,
+                f"frames are {size[0]}x{size[1]}, the model {model_path} was trained on "
+                f"{model.frame_size[0]}x{model.frame_size[1]}",
+            )
+        segmenter = Segmenter(model.tables, model.config, config)
+        t0 = time.perf_counter()  # frames/s from here: the start-up is the command's
+        with atomic_dir(out) as tmp, ThreadPoolExecutor(config.writer_threads) as writers:
+            pending = []
+            wait = write_wait = 0.0
+            while done < stop - start:
                 t = time.perf_counter()
-                item = next(frames_in, None)
+                item = first if done == 0 else next(frames_in, None)
                 wait += time.perf_counter() - t
                 if item is None:
-                    break
+                    raise InputError(
+                        video,
+                        f"--frames {frames or ':'}: the video ended after {start + done} frames",
+                    )
                 index, frame = item
                 mask = segmenter(frame)
                 pending.append(writers.submit(write_mask, tmp, index, mask * 255))
@@ -154,13 +186,9 @@ def run(
                 progress(done, stop - start, "segment")
             for job in pending:
                 job.result()
-        finally:
-            decoder.cancelled.set()
-            decoder.join()
-        if done != stop - start:
-            raise InputError(
-                video, f"--frames {frames or ':'}: the video ended after {start + done} frames"
-            )
+    finally:
+        decoder.cancelled.set()
+        decoder.join()
     seconds = time.perf_counter() - t0
     parts = {k: v / max(done, 1) for k, v in segmenter.seconds.items()}
     for scale, named in segmenter.parts.items():
