@@ -81,6 +81,13 @@ class SegmentConfig:
     # around its bounding box: the person moves a few tens of pixels per frame (0: always
     # the whole frame).
     search_margin_px: int = 128
+    # Edge snap: pixels this near the final boundary take the label the luma gives them
+    # (postprocess.snap_edges: full-resolution luma against 4:2:0 chroma's blurred edge;
+    # 0: off), comparing with the person and background means in a window of this radius,
+    # where those differ by at least edge_snap_contrast gray levels.
+    edge_snap_px: int = 2
+    edge_snap_window: int = 3
+    edge_snap_contrast: float = 10.0
     connectivity: int = 4  # 4 or 8 neighbours in the graph
     largest_component: bool = True  # keep only the largest foreground component
     fill_holes_max_area: float = 0.0005  # fill background holes up to this share of the image
@@ -108,6 +115,10 @@ class SegmentConfig:
             )
         if self.search_margin_px < 0:
             raise ConfigError("segment.search_margin_px must not be negative")
+        if not 0 <= self.edge_snap_px <= 16 or not 1 <= self.edge_snap_window <= 16:
+            raise ConfigError("segment.edge_snap_px must be within 0..16, edge_snap_window 1..16")
+        if self.edge_snap_contrast < 0:
+            raise ConfigError("segment.edge_snap_contrast must not be negative")
         if self.connectivity not in (4, 8):
             raise ConfigError("segment.connectivity must be 4 or 8")
         if not 0 <= self.fill_holes_max_area <= 1:

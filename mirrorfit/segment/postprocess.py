@@ -82,3 +82,44 @@ def largest_component(labels: np.ndarray) -> np.ndarray:
 def fill_holes(labels: np.ndarray, max_area: int) -> np.ndarray:
     """Background components enclosed by the person and no larger than max_area become person."""
     return clean(np.ascontiguousarray(labels), keep_largest=False, max_hole_area=max_area)
+
+
+def snap_edges(
+    gray: np.ndarray, labels: np.ndarray, radius: int, window: int, min_contrast: float
+) -> np.ndarray:
+    """0/1 labels whose boundary is moved to where the luma says half of a pixel is person.
+
+    Video keeps luma at full resolution but chroma at half (4:2:0), and a silhouette pixel's
+    value is the mix of person and background by the share of it the person covers. Each
+    pixel within `radius` of the boundary is compared with the mean luma of the person
+    pixels (F) and of the background pixels (B) at least one pixel away from the boundary
+    in its (2 window + 1)^2 neighbourhood: alpha = (I - B) / (F - B) >= 1/2 makes it person.
+    Where F and B differ by less than min_contrast gray levels the cut's label stays.
+    """
+    if radius <= 0 or not labels.any():
+        return labels
+    cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+    inner = cv2.erode(labels, cross)
+    outer = cv2.erode(1 - labels, cross)
+    ring_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    ring = cv2.dilate(labels, ring_kernel) != cv2.erode(labels, ring_kernel)
+    size = (2 * window + 1, 2 * window + 1)
+    # Integer sums: 8-bit luma over windows up to 15 x 15 fits in 16 bits (255 * 225 < 2^16).
+    depth = cv2.CV_16U if (2 * window + 1) ** 2 * 255 < 65536 else cv2.CV_32F
+
+    def box(image, ddepth=depth):
+        return cv2.boxFilter(image, ddepth, size, normalize=False)
+
+    n_in, n_out = box(inner), box(outer)
+    sum_in, sum_out = box(cv2.multiply(gray, inner)), box(cv2.multiply(gray, outer))
+    pix = np.flatnonzero(ring)
+    pix = pix[(n_in.ravel()[pix] > 0) & (n_out.ravel()[pix] > 0)]
+    f = sum_in.ravel()[pix] / n_in.ravel()[pix].astype(np.float32)
+    b = sum_out.ravel()[pix] / n_out.ravel()[pix].astype(np.float32)
+    contrast = f - b
+    keep = np.abs(contrast) >= min_contrast
+    pix, f, b, contrast = pix[keep], f[keep], b[keep], contrast[keep]
+    alpha = (gray.ravel()[pix] - b) / contrast
+    out = labels.copy()
+    out.ravel()[pix] = alpha >= 0.5
+    return out

@@ -15,7 +15,7 @@ import numpy as np
 from mirrorfit.segment.config import SegmentConfig, TablesConfig
 from mirrorfit.segment.energy import LevelTables, solve, unary
 from mirrorfit.segment.features import FrameFeatures, Quantiser, scaled, scaled_labels
-from mirrorfit.segment.postprocess import clean, largest_component
+from mirrorfit.segment.postprocess import clean, largest_component, snap_edges
 
 
 def _full_box(scale: int, box) -> tuple[slice, slice]:
@@ -83,6 +83,8 @@ class Segmenter:
         prev2 = past[-2].labels(scale, box) if len(past) > 1 and lt.use["T"] else None
         if box == self._whole.get(scale):
             self._gray_now[scale] = feats.gray
+        if scale == 1:
+            self._fine_gray = (box, feats.gray)  # the edge snap's luma, of this box
         pix = np.flatnonzero(nodes)
         shape = None
         if prev1 is not None and scale == self.config.scales[0]:
@@ -128,6 +130,7 @@ class Segmenter:
         whole = scaled(frame, first)
         image = np.ascontiguousarray(whole[search])
         self._whole = {first: everything}
+        self._fine_gray = None
         self._gray_now = {first: cv2.cvtColor(whole, cv2.COLOR_RGB2GRAY)}
         labels = np.zeros((h_first, w_first), np.uint8)
         labels[search] = self._solve(
@@ -148,6 +151,17 @@ class Segmenter:
             labels, box = self._refine(frame, labels, cfg.scales[level], scale, cfg.band_px[level])
             t = time.perf_counter()
         mask = labels if labels.shape == (h, w) else np.zeros((h, w), np.uint8)
+        t = self._tick("post", t)
+        snap_box, fine_gray = self._fine_gray or (None, None)
+        if cfg.edge_snap_px > 0 and mask.any() and snap_box is not None:
+            mask[snap_box] = snap_edges(
+                fine_gray,
+                np.ascontiguousarray(mask[snap_box]),
+                cfg.edge_snap_px,
+                cfg.edge_snap_window,
+                cfg.edge_snap_contrast,
+            )
+        t = self._tick("edge snap", t)
         if mask.any():
             keep = cfg.largest_component and len(cfg.scales) > 1
             holes = int(cfg.fill_holes_max_area * h * w)
