@@ -76,7 +76,9 @@ class SegmentConfig:
     # Solve every pixel at 1/scales[0], then only a band around the boundary at each finer
     # scale; the last must be 1 (full resolution). [1]: one full-resolution solve.
     scales: tuple[int, ...] = (8, 2, 1)
-    band_px: tuple[int, ...] = (3, 2)  # band radius at scales[1:], in that scale's pixels
+    # Band radius at scales[1:], in that scale's pixels; the last may be 0: no cut at full
+    # resolution, the edge snap alone moves the upsampled boundary.
+    band_px: tuple[int, ...] = (3, 2)
     # With a previous mask, the coarse solve only looks this far (full-resolution pixels)
     # around its bounding box: the person moves a few tens of pixels per frame (0: always
     # the whole frame).
@@ -103,11 +105,14 @@ class SegmentConfig:
             raise ConfigError(
                 f"segment.scales must fall to 1, each dividing the one before, got {list(s)}"
             )
-        if len(self.band_px) != len(s) - 1 or any(not 1 <= r <= 64 for r in self.band_px):
+        b = self.band_px
+        if len(b) != len(s) - 1 or any(not 1 <= r <= 64 for r in b[:-1]) or (b and b[-1] > 64):
             raise ConfigError(
-                f"segment.band_px needs one radius (1..64) per scale after the first, "
-                f"got {list(self.band_px)} for scales {list(s)}"
+                f"segment.band_px needs one radius (1..64; 0 for the last: no full-resolution "
+                f"cut) per scale after the first, got {list(b)} for scales {list(s)}"
             )
+        if b and b[-1] < 0 or (b and b[-1] == 0 and self.edge_snap_px == 0):
+            raise ConfigError("segment.band_px's last radius may be 0 only with the edge snap on")
         if self.shape_weight < 0 or self.shape_margin_px < 0 or self.shape_scale_px <= 0:
             raise ConfigError(
                 "segment.shape_weight and shape_margin_px must not be negative, "

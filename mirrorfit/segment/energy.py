@@ -151,7 +151,7 @@ def solve(
         amount.append(scale * lt.fixed_p[fixed_flat[p], diff])
     if to_node:
         cost += np.bincount(np.concatenate(to_node), np.concatenate(amount), minlength=n)
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     graph = maxflow.Graph[float](n, sum(len(e) for e in edges_i))
     graph.add_nodes(n)  # ids 0..n-1
     ids = np.arange(n)
@@ -162,12 +162,12 @@ def solve(
             graph.add_edges(i, np.concatenate(edges_j), weights, np.zeros_like(weights))
     # A person pixel ends on the sink side and pays the source capacity.
     graph.add_grid_tedges(ids, np.maximum(cost, 0), np.maximum(-cost, 0))
-    t1 = time.perf_counter()
+    t1 = time.thread_time()
     graph.maxflow()
     person = graph.get_grid_segments(ids)
     labels.ravel()[pix] = person
     if seconds is not None:
-        t2 = time.perf_counter()
+        t2 = time.thread_time()
         seconds["graph"] = seconds.get("graph", 0.0) + t1 - t0
         seconds["maxflow"] = seconds.get("maxflow", 0.0) + t2 - t1
         seconds["nodes"] = seconds.get("nodes", 0.0) + n
@@ -201,17 +201,17 @@ def _solve_grid(
         weights = np.zeros((h, w), np.float64)
         weights[p] = scale * lt.edge[diff]
         edges.append((weights, _structure(dy, dx)))
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     graph = maxflow.Graph[float](h * w, len(edges) * h * w)
     ids = graph.add_grid_nodes((h, w))
     for weights, structure in edges:
         graph.add_grid_edges(ids, weights=weights, structure=structure, symmetric=False)
     graph.add_grid_tedges(ids, np.maximum(cost, 0), np.maximum(-cost, 0))
-    t1 = time.perf_counter()
+    t1 = time.thread_time()
     graph.maxflow()
     labels = graph.get_grid_segments(ids).astype(np.uint8)
     if seconds is not None:
-        t2 = time.perf_counter()
+        t2 = time.thread_time()
         seconds["graph"] = seconds.get("graph", 0.0) + t1 - t0
         seconds["maxflow"] = seconds.get("maxflow", 0.0) + t2 - t1
         seconds["nodes"] = seconds.get("nodes", 0.0) + h * w

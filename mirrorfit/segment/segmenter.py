@@ -60,7 +60,9 @@ class Segmenter:
             raise ValueError(f"the model has no tables at scale 1/{missing[0]}")
         self.levels = {s: LevelTables.build(tables[s], config) for s in config.scales}
         self.history: list[_Past] = []  # newest last, at most two
-        self.seconds: dict[str, float] = {}  # wall seconds per part, summed over frames
+        # CPU seconds of this thread per part, summed over frames (CPU, not wall: the figures
+        # stay meaningful on a loaded machine; OpenCV's own worker threads are not counted).
+        self.seconds: dict[str, float] = {}
         self.parts: dict[int, dict[str, float]] = {s: {} for s in config.scales}
         self.frames = 0
 
@@ -68,14 +70,14 @@ class Segmenter:
         self.history = []
 
     def _tick(self, name: str, since: float) -> float:
-        now = time.perf_counter()
+        now = time.thread_time()
         self.seconds[name] = self.seconds.get(name, 0.0) + now - since
         return now
 
     def _solve(self, scale: int, image: np.ndarray, nodes, fixed, box) -> np.ndarray:
         """Labels of `image` (the frame at `scale`, cut to `box`): a cut over `nodes`."""
         lt = self.levels[scale]
-        t = time.perf_counter()
+        t = time.thread_time()
         feats = FrameFeatures(image, self.quantiser)
         past = self.history
         prev_gray = past[-1].gray(scale, box) if past else None
@@ -121,7 +123,7 @@ class Segmenter:
         """The person mask (H, W) uint8, 0/1, of the next frame."""
         cfg = self.config
         h, w = frame.shape[:2]
-        t = time.perf_counter()
+        t = time.thread_time()
         first = cfg.scales[0]
         h_first, w_first = h // first, w // first
         everything = (slice(0, h_first), slice(0, w_first))
@@ -140,7 +142,7 @@ class Segmenter:
             np.zeros(image.shape[:2], np.uint8),
             search,
         )
-        t = time.perf_counter()
+        t = time.thread_time()
         if cfg.largest_component:
             labels = largest_component(labels)
         box = everything
@@ -149,7 +151,7 @@ class Segmenter:
             if not labels.any():
                 break
             labels, box = self._refine(frame, labels, cfg.scales[level], scale, cfg.band_px[level])
-            t = time.perf_counter()
+            t = time.thread_time()
         mask = labels if labels.shape == (h, w) else np.zeros((h, w), np.uint8)
         t = self._tick("post", t)
         snap_box, fine_gray = self._fine_gray or (None, None)
@@ -177,7 +179,7 @@ class Segmenter:
 
     def _refine(self, frame, coarse: np.ndarray, coarse_scale: int, scale: int, radius: int):
         """Labels at `scale` from the labels at `coarse_scale`: a cut in a band of `radius`."""
-        t = time.perf_counter()
+        t = time.thread_time()
         k = coarse_scale // scale
         h, w = frame.shape[0] // scale, frame.shape[1] // scale
         bx, by, bw, bh = cv2.boundingRect(coarse)
@@ -189,11 +191,16 @@ class Segmenter:
         rows = np.minimum(np.arange(y0, y1) // k, coarse.shape[0] - 1)
         cols = np.minimum(np.arange(x0, x1) // k, coarse.shape[1] - 1)
         fixed = np.ascontiguousarray(coarse[np.ix_(rows, cols)])
+        crop = np.ascontiguousarray(frame[y0 * scale : y1 * scale, x0 * scale : x1 * scale])
+        labels = np.zeros((h, w), np.uint8)
+        if radius == 0:  # no cut at full resolution: the edge snap places the boundary
+            self._fine_gray = (box, cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY))
+            labels[box] = fixed
+            self._tick(f"band@1/{scale}", t)
+            return labels, box
         kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * radius + 1, 2 * radius + 1))
         nodes = cv2.dilate(fixed, kernel) != cv2.erode(fixed, kernel)
-        crop = np.ascontiguousarray(frame[y0 * scale : y1 * scale, x0 * scale : x1 * scale])
         image = scaled(crop, scale)
         t = self._tick(f"band@1/{scale}", t)
-        labels = np.zeros((h, w), np.uint8)
         labels[box] = self._solve(scale, image, nodes, fixed, box)
         return labels, box

@@ -13,6 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import imageio_ffmpeg
 
 from mirrorfit.errors import InputError
@@ -59,6 +60,28 @@ def frame_range(frames: str | None, n_frames: int, video: Path) -> tuple[int, in
     return start, stop
 
 
+def rgb_frames(video: Path):
+    """RGB frames of a video file or frame folder. Files are decoded to I420 and converted by
+    OpenCV (ffmpeg's own RGB conversion is slower and moves twice the bytes through its pipe;
+    the two differ by at most 3 levels); train-seg reads its frames the same way."""
+    if video.is_dir():
+        yield from read_frames(video)
+        return
+    try:
+        frames = read_frames(video, "yuv420p")
+        first = next(frames, None)
+    except InputError as exc:
+        if "even width" not in str(exc):
+            raise
+        yield from read_frames(video)  # odd frame sizes have no I420
+        return
+    if first is None:
+        return
+    yield cv2.cvtColor(first, cv2.COLOR_YUV2RGB_I420)
+    for frame in frames:
+        yield cv2.cvtColor(frame, cv2.COLOR_YUV2RGB_I420)
+
+
 class _Decoder(threading.Thread):
     """Decodes frames start..stop-1 (stop None: to the end, until told) into a bounded queue."""
 
@@ -70,7 +93,7 @@ class _Decoder(threading.Thread):
 
     def run(self) -> None:
         try:
-            for index, frame in enumerate(read_frames(self.video)):
+            for index, frame in enumerate(rgb_frames(self.video)):
                 stop = self.stop_index
                 if self.cancelled.is_set() or (stop is not None and index >= stop):
                     break
@@ -163,6 +186,7 @@ def run(
             )
         segmenter = Segmenter(model.tables, model.config, config)
         t0 = time.perf_counter()  # frames/s from here: the start-up is the command's
+        thread0, process0 = time.thread_time(), time.process_time()
         with atomic_dir(out) as tmp, ThreadPoolExecutor(config.writer_threads) as writers:
             pending = []
             wait = write_wait = 0.0
@@ -190,10 +214,15 @@ def run(
         decoder.cancelled.set()
         decoder.join()
     seconds = time.perf_counter() - t0
+    thread_cpu, process_cpu = time.thread_time() - thread0, time.process_time() - process0
     parts = {k: v / max(done, 1) for k, v in segmenter.seconds.items()}
     for scale, named in segmenter.parts.items():
         for k, v in named.items():
             parts[f"{k}@1/{scale}"] = v / max(done, 1)
+    # CPU per frame of the solver's thread (all it does) and of this process's threads
+    # (solver, decoder's reading and conversion, PNG writers; ffmpeg is a process of its own).
+    parts["solver_thread_cpu"] = thread_cpu / max(done, 1)
+    parts["process_cpu"] = process_cpu / max(done, 1)
     parts["decode_wait"] = wait / max(done, 1)
     parts["write_wait"] = write_wait / max(done, 1)
     return SegmentReport(Path(out), done, seconds, done / seconds if seconds > 0 else 0.0, parts)

@@ -11,12 +11,12 @@ from mirrorfit import __version__
 from mirrorfit.config import to_dict
 from mirrorfit.errors import InputError
 from mirrorfit.io.masks import mask_indices, mask_name
-from mirrorfit.io.video import probe_video, read_frames
+from mirrorfit.io.video import probe_video
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import TablesConfig
 from mirrorfit.segment.model import save_model
 from mirrorfit.segment.tables import SegmentationTables
-from mirrorfit.stages.segment import frame_range
+from mirrorfit.stages.segment import frame_range, rgb_frames
 
 MIN_SUCCESSIVE = 3  # T needs a frame and its two predecessors
 
@@ -93,7 +93,7 @@ def run(
     size: list[tuple[int, int]] = []
 
     def frame_stream():
-        for index, frame in enumerate(read_frames(video)):
+        for index, frame in enumerate(rgb_frames(video)):
             if index > last:
                 return
             if index == 0:
