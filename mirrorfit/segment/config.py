@@ -73,6 +73,10 @@ class SegmentConfig:
     shape_weight: float = 1.0
     shape_margin_px: float = 24.0
     shape_scale_px: float = 8.0
+    # Its other side: person pixels deeper than shape_inside_margin_px inside the previous
+    # silhouette gain shape_inside_weight nats per shape_scale_px (0: off).
+    shape_inside_weight: float = 0.0
+    shape_inside_margin_px: float = 12.0
     # Solve every pixel at 1/scales[0], then only a band around the boundary at each finer
     # scale; the last must be 1 (full resolution). [1]: one full-resolution solve.
     scales: tuple[int, ...] = (8, 2, 1)
@@ -90,6 +94,9 @@ class SegmentConfig:
     edge_snap_px: int = 2
     edge_snap_window: int = 3
     edge_snap_contrast: float = 10.0
+    # Cut off what hangs on the person by parts thinner than 2 thin_part_px + 1 pixels
+    # (postprocess.cut_thin_parts; 0: off).
+    thin_part_px: int = 0
     connectivity: int = 4  # 4 or 8 neighbours in the graph
     largest_component: bool = True  # keep only the largest foreground component
     fill_holes_max_area: float = 0.0005  # fill background holes up to this share of the image
@@ -113,9 +120,14 @@ class SegmentConfig:
             )
         if b and b[-1] < 0 or (b and b[-1] == 0 and self.edge_snap_px == 0):
             raise ConfigError("segment.band_px's last radius may be 0 only with the edge snap on")
-        if self.shape_weight < 0 or self.shape_margin_px < 0 or self.shape_scale_px <= 0:
+        if (
+            min(self.shape_weight, self.shape_margin_px) < 0
+            or min(self.shape_inside_weight, self.shape_inside_margin_px) < 0
+            or self.shape_scale_px <= 0
+        ):
             raise ConfigError(
-                "segment.shape_weight and shape_margin_px must not be negative, "
+                "segment.shape_weight, shape_margin_px, shape_inside_weight and "
+                "shape_inside_margin_px must not be negative, "
                 "shape_scale_px must be positive"
             )
         if self.search_margin_px < 0:
@@ -124,6 +136,8 @@ class SegmentConfig:
             raise ConfigError("segment.edge_snap_px must be within 0..16, edge_snap_window 1..16")
         if self.edge_snap_contrast < 0:
             raise ConfigError("segment.edge_snap_contrast must not be negative")
+        if not 0 <= self.thin_part_px <= 16:
+            raise ConfigError("segment.thin_part_px must be within 0..16")
         if self.connectivity not in (4, 8):
             raise ConfigError("segment.connectivity must be 4 or 8")
         if not 0 <= self.fill_holes_max_area <= 1:

@@ -123,3 +123,18 @@ def snap_edges(
     out = labels.copy()
     out.ravel()[pix] = alpha >= 0.5
     return out
+
+
+def cut_thin_parts(labels: np.ndarray, radius: int) -> np.ndarray:
+    """0/1 labels without the parts thinner than 2 radius + 1 pixels that hang off the
+    largest component (an object's 1-2 px anti-aliased rim that touches the person): the
+    largest component of the opened labels, grown back by radius + 1, masks the labels, so
+    the silhouette keeps its own pixels."""
+    if radius <= 0 or not labels.any():
+        return labels
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    core = clean(cv2.morphologyEx(labels, cv2.MORPH_OPEN, kernel), True, 0)
+    if not core.any():
+        return labels
+    grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 3, 2 * radius + 3))
+    return cv2.bitwise_and(labels, cv2.dilate(core, grow))

@@ -15,7 +15,7 @@ import numpy as np
 from mirrorfit.segment.config import SegmentConfig, TablesConfig
 from mirrorfit.segment.energy import LevelTables, solve, unary
 from mirrorfit.segment.features import FrameFeatures, Quantiser, scaled, scaled_labels
-from mirrorfit.segment.postprocess import clean, largest_component, snap_edges
+from mirrorfit.segment.postprocess import clean, cut_thin_parts, largest_component, snap_edges
 
 
 def _full_box(scale: int, box) -> tuple[slice, slice]:
@@ -112,12 +112,21 @@ class Segmenter:
     def _shape_prior(self, scale: int, previous: np.ndarray) -> np.ndarray | None:
         """F - B cost growing with the distance from the previous silhouette (labels at scale)."""
         cfg = self.config
-        if cfg.shape_weight <= 0 or not previous.any():
+        if (cfg.shape_weight <= 0 and cfg.shape_inside_weight <= 0) or not previous.any():
             return None
-        outside = np.ascontiguousarray(1 - previous)
-        distance = cv2.distanceTransform(outside, cv2.DIST_L2, 3) * np.float32(scale)
-        excess = np.maximum(distance - np.float32(cfg.shape_margin_px), 0)
-        return np.float32(cfg.shape_weight / cfg.shape_scale_px) * excess
+        cost = np.zeros(previous.shape, np.float32)
+        if cfg.shape_weight > 0:
+            outside = np.ascontiguousarray(1 - previous)
+            distance = cv2.distanceTransform(outside, cv2.DIST_L2, 3) * np.float32(scale)
+            excess = np.maximum(distance - np.float32(cfg.shape_margin_px), 0)
+            cost += np.float32(cfg.shape_weight / cfg.shape_scale_px) * excess
+        if cfg.shape_inside_weight > 0:
+            # Deep inside the previous silhouette the person is still there: a bonus, which
+            # keeps suit pixels whose colour the room shares (a suit-green box) from leaving.
+            depth = cv2.distanceTransform(previous, cv2.DIST_L2, 3) * np.float32(scale)
+            deep = np.maximum(depth - np.float32(cfg.shape_inside_margin_px), 0)
+            cost -= np.float32(cfg.shape_inside_weight / cfg.shape_scale_px) * deep
+        return cost
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """The person mask (H, W) uint8, 0/1, of the next frame."""
@@ -164,6 +173,8 @@ class Segmenter:
                 cfg.edge_snap_contrast,
             )
         t = self._tick("edge snap", t)
+        if cfg.thin_part_px > 0 and mask.any():
+            mask[box] = cut_thin_parts(np.ascontiguousarray(mask[box]), cfg.thin_part_px)
         if mask.any():
             keep = cfg.largest_component and len(cfg.scales) > 1
             holes = int(cfg.fill_holes_max_area * h * w)
