@@ -12,7 +12,9 @@ Renders (once, cached in DIR) clips with `synth` (dynamic background) from two m
   ablation  `take` with each of the five terms off, without post-processing, and the
             coarse-to-fine bands against one full-resolution solve on the first frames;
   speed     frames/s of the whole `segment` command (decode, solve, PNG writing) and its
-            CPU seconds per frame, with the per-part milliseconds it reports (--timings);
+            CPU seconds per frame, with the per-part solver-thread CPU milliseconds it
+            reports (--timings); with --baseline DIR, the same for another checkout,
+            interleaved, and the ratio (the machine may be loaded: compare in one run);
   memory    peak memory of `segment` over 300 and 3000 frames of a looped video.
 Each figure: mean and worst IoU, the share of misclassified pixels (mean and worst frame),
 and OpenCV's MOG2 and KNN background subtractors on the same clip as references (raw, and
@@ -51,11 +53,11 @@ MIRRORFIT = [sys.executable, "-c", "import sys; sys.argv[0] = 'mirrorfit'; "
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
-def mirrorfit(*args, measure: bool = False):
+def mirrorfit(*args, measure: bool = False, tree: Path = ROOT):
     cmd = [*MIRRORFIT, *map(str, args)]
     if measure:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        wall, peak, status, err = run_measured_env(cmd)
+        wall, peak, status, err = run_measured_env(cmd, tree)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
         if status != 0:
@@ -67,12 +69,14 @@ def mirrorfit(*args, measure: bool = False):
     return result.stderr
 
 
-def run_measured_env(cmd):
-    old = os.environ.get("PYTHONPATH")
-    os.environ["PYTHONPATH"] = str(ROOT)
+def run_measured_env(cmd, tree: Path = ROOT):
+    old, cwd = os.environ.get("PYTHONPATH"), os.getcwd()
+    os.environ["PYTHONPATH"] = str(tree)
+    os.chdir(tree)  # python -c puts the working directory first on sys.path
     try:
         return run_measured(cmd)
     finally:
+        os.chdir(cwd)
         if old is None:
             os.environ.pop("PYTHONPATH", None)
         else:
@@ -185,6 +189,12 @@ def main() -> int:
     parser.add_argument("--parts", default="take,paper,room,ablation,speed,memory")
     parser.add_argument("--json", type=Path, default=None, help="also write the results here")
     parser.add_argument(
+        "--baseline", type=Path, default=None,
+        help="speed: also time this checkout of mirrorfit (e.g. a `git worktree` of an older "
+        "commit), interleaved with this tree's runs, and give the ratio",
+    )  # fmt: skip
+    parser.add_argument("--speed-repeat", type=int, default=2, help="speed: runs per tree")
+    parser.add_argument(
         "--only", default=None, help="ablation: run only the variants whose names contain this"
     )
     args = parser.parse_args()
@@ -243,6 +253,10 @@ def main() -> int:
         variants["without the prior"] = {"use_prior": False}
         variants["without the shape prior"] = {"shape_weight": 0.0}
         variants["coarse solve over the whole frame"] = {"search_margin_px": 0}
+        variants["without the edge snap"] = {"edge_snap_px": 0}
+        variants["no full-resolution cut (edge snap only)"] = {"band_px": [3, 0]}
+        variants["thin parts cut (1 px)"] = {"thin_part_px": 1}
+        variants["shape prior's inside bonus"] = {"shape_inside_weight": 1.0}
         variants["8-connected graph"] = {"connectivity": 8}
         for name, cfg in variants.items():
             if args.only and args.only not in name:
@@ -266,27 +280,62 @@ def main() -> int:
         print()
     if "speed" in parts:
         print("## Speed: the whole `segment` command on B")
-        out = cache / "pred" / "speed"
-        shutil.rmtree(out, ignore_errors=True)
-        wall, peak, cpu, err = mirrorfit(
-            "segment", "--video", clip_b / "video.mp4", "--model", model, "--out", out,
-            "--quiet", "--timings", measure=True,
-        )  # fmt: skip
+        trees = [("this tree", ROOT)]
+        if args.baseline:
+            trees.append(("baseline", args.baseline.resolve()))
         frames = n_frames(clip_b)
-        timings = json.loads(err.strip().splitlines()[-1])
-        results["speed"] = {
-            "frames": frames, "wall_s": round(wall, 2), "frames_per_s": round(frames / wall, 2),
-            "cpu_s_per_frame": round(cpu / frames, 4), "peak_mb": round(peak),
-            "solver_frames_per_s": round(timings["frames_per_second"], 2),
-            "ms_per_frame": timings["ms"],
-        }  # fmt: skip
-        load = os.getloadavg()
-        print(f"{frames} frames {args.size}: {wall:.1f} s wall = {frames / wall:.2f} frames/s "
-              f"(start-up included; {timings['frames_per_second']:.2f} frames/s after it), "
-              f"{1000 * cpu / frames:.1f} ms CPU per frame (all threads + ffmpeg), peak "
-              f"{peak:.0f} MB; load average {load[0]:.1f} on {os.cpu_count()} cores")  # fmt: skip
-        print("ms per frame by part:", json.dumps(timings["ms"]) + "\n")
-        results["speed"]["load_average"] = load[0]
+        runs: dict = {name: [] for name, _ in trees}
+        for _ in range(args.speed_repeat):
+            for name, tree in trees:  # interleaved: both see the same load
+                out = cache / "pred" / "speed"
+                shutil.rmtree(out, ignore_errors=True)
+                wall, peak, cpu, err = mirrorfit(
+                    "segment", "--video", clip_b / "video.mp4", "--model", model, "--out", out,
+                    "--quiet", "--timings", measure=True, tree=tree,
+                )  # fmt: skip
+                timings = json.loads(err.strip().splitlines()[-1])
+                runs[name].append({
+                    "wall_s": wall, "frames_per_s": frames / wall,
+                    "cpu_ms_per_frame": 1000 * cpu / frames, "peak_mb": peak,
+                    "solver_frames_per_s": timings["frames_per_second"],
+                    "ms_per_frame": timings["ms"], "load_average": os.getloadavg()[0],
+                })  # fmt: skip
+        for name, _ in trees:
+            rs = runs[name]
+
+            def mean(key, rs=rs):
+                return sum(r[key] for r in rs) / len(rs)
+
+            parts_ms = {
+                k: round(sum(r["ms_per_frame"][k] for r in rs) / len(rs), 2)
+                for k in rs[0]["ms_per_frame"]
+                if k != "nodes"
+            }
+            results[f"speed {name}"] = {
+                "frames": frames, "runs": len(rs), "wall_s": round(mean("wall_s"), 2),
+                "frames_per_s": round(mean("frames_per_s"), 2),
+                "best_frames_per_s": round(max(r["frames_per_s"] for r in rs), 2),
+                "solver_frames_per_s": round(mean("solver_frames_per_s"), 2),
+                "cpu_ms_per_frame": round(mean("cpu_ms_per_frame"), 1),
+                "peak_mb": round(mean("peak_mb")), "ms_per_frame": parts_ms,
+                "load_average": round(mean("load_average"), 1),
+            }  # fmt: skip
+            r = results[f"speed {name}"]
+            print(f"{name}: {frames} frames {args.size}, {r['runs']} runs: {r['wall_s']:.1f} s "
+                  f"wall = {r['frames_per_s']:.2f} frames/s (best {r['best_frames_per_s']:.2f}; "
+                  f"{r['solver_frames_per_s']:.2f} after start-up), {r['cpu_ms_per_frame']:.1f} "
+                  f"ms CPU per frame (all threads + ffmpeg), peak {r['peak_mb']} MB; load "
+                  f"average {r['load_average']} on {os.cpu_count()} cores")  # fmt: skip
+            print("  per part (solver-thread CPU ms/frame; *_wait: wall):", json.dumps(parts_ms))
+        if args.baseline:
+            a, b = results["speed this tree"], results["speed baseline"]
+            ratio = {
+                "wall": round(a["wall_s"] / b["wall_s"], 3),
+                "cpu": round(a["cpu_ms_per_frame"] / b["cpu_ms_per_frame"], 3),
+            }
+            results["speed ratio this/baseline"] = ratio
+            print(f"this tree / baseline: wall x{ratio['wall']}, CPU per frame x{ratio['cpu']}")
+        print()
     if "memory" in parts:
         print("## Memory: peak RSS of `segment` over 300 and 3000 frames (looped video)")
         small = cache / "loop_480x360"
