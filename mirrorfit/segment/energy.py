@@ -131,9 +131,11 @@ def solve(
         both = jq >= 0
         alone = ~both
         d_both = diff[both]
-        edges_i.append(ip[both])
-        edges_j.append(jq[both])
-        edges_w.append(scale * lt.edge[d_both])
+        weight = lt.edge[d_both]
+        cut = weight > 0  # a zero edge changes nothing: leave it out of the graph
+        edges_i.append(ip[both][cut])
+        edges_j.append(jq[both][cut])
+        edges_w.append(scale * weight[cut])
         to_node += [ip[both], jq[both], ip[alone]]
         amount += [
             scale * lt.edge_p[d_both],

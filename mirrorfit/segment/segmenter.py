@@ -198,10 +198,16 @@ class Segmenter:
         y0, y1 = max(0, by * k - pad), min(h, (by + bh) * k + pad)
         x0, x1 = max(0, bx * k - pad), min(w, (bx + bw) * k + pad)
         box = (slice(y0, y1), slice(x0, x1))
-        # The coarse labels of the box, scaled up: coarse pixel (y // k, x // k).
-        rows = np.minimum(np.arange(y0, y1) // k, coarse.shape[0] - 1)
-        cols = np.minimum(np.arange(x0, x1) // k, coarse.shape[1] - 1)
-        fixed = np.ascontiguousarray(coarse[np.ix_(rows, cols)])
+        # The coarse labels of the box, scaled up: coarse pixel (y // k, x // k) (rows and
+        # columns past the coarse image's last repeat it).
+        cy0, cx0 = y0 // k, x0 // k
+        cy1, cx1 = min(-(-y1 // k), coarse.shape[0]), min(-(-x1 // k), coarse.shape[1])
+        block = np.ascontiguousarray(coarse[cy0:cy1, cx0:cx1])
+        up = cv2.resize(block, None, fx=k, fy=k, interpolation=cv2.INTER_NEAREST)
+        fy, fx = y1 - cy0 * k, x1 - cx0 * k
+        if up.shape[0] < fy or up.shape[1] < fx:
+            up = np.pad(up, ((0, max(0, fy - up.shape[0])), (0, max(0, fx - up.shape[1]))), "edge")
+        fixed = np.ascontiguousarray(up[y0 - cy0 * k : fy, x0 - cx0 * k : fx])
         crop = np.ascontiguousarray(frame[y0 * scale : y1 * scale, x0 * scale : x1 * scale])
         labels = np.zeros((h, w), np.uint8)
         if radius == 0:  # no cut at full resolution: the edge snap places the boundary
