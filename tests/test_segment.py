@@ -21,6 +21,7 @@ from mirrorfit.segment.model import load_model
 from mirrorfit.segment.segmenter import Segmenter
 from mirrorfit.segment.tables import NotFittedError, SegmentationTables
 from mirrorfit.skeleton.procedural import generate
+from mirrorfit.stages.segment import rgb_frames
 
 ROOT = Path(__file__).resolve().parents[1]
 N_FRAMES = 30
@@ -320,3 +321,22 @@ def test_search_window_gives_the_same_masks_on_a_steady_clip():
     for near, everywhere, (_, truth) in zip(masks(48), masks(0), frames, strict=True):
         assert iou(near > 0, truth > 0) > 0.9
         assert np.array_equal(near, everywhere)
+
+
+def test_the_command_writes_what_the_segmenter_gives_frame_by_frame(clip, model, tmp_path):
+    # segment finishes each cut (edge snap, clean-up) on its writer threads while the next
+    # frame is cut: the masks must be those of the plain frame-by-frame call.
+    out = tmp_path / "pred"
+    small = tmp_path / "small.toml"
+    small.write_text("[segment]\nscales = [4, 1]\nband_px = [4]\n")
+    result = invoke(
+        "segment", "--video", clip / "video.mp4", "--model", model, "--out", out,
+        "--config", small, "--frames", "0:12", "--quiet",
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    loaded = load_model(model)
+    cfg = SegmentConfig(scales=(4, 1), band_px=(4,))
+    segmenter = Segmenter(loaded.tables, loaded.config, cfg)
+    for index, frame in zip(range(12), rgb_frames(clip / "video.mp4"), strict=False):
+        written = cv2.imread(str(out / f"{index:06d}.png"), cv2.IMREAD_GRAYSCALE)
+        assert np.array_equal(written > 0, segmenter(frame) > 0), index
