@@ -7,10 +7,7 @@ full resolution. Finer scales only ever look at the band's bounding box. History
 previous masks, the previous frame) is the segmenter's own output.
 """
 
-import threading
 import time
-from collections.abc import Callable
-from functools import partial
 
 import cv2
 import numpy as np
@@ -68,7 +65,6 @@ class Segmenter:
         self.seconds: dict[str, float] = {}
         self.parts: dict[int, dict[str, float]] = {s: {} for s in config.scales}
         self.frames = 0
-        self._finish_lock = threading.Lock()  # finish jobs may run on writer threads
 
     def reset(self) -> None:
         self.history = []
@@ -134,13 +130,6 @@ class Segmenter:
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """The person mask (H, W) uint8, 0/1, of the next frame."""
-        return self.cut(frame)[1]()
-
-    def cut(self, frame: np.ndarray) -> tuple[np.ndarray, Callable[[], np.ndarray]]:
-        """The next frame's cut: its labels (H, W) uint8, 0/1, which the following frames
-        take as their history, and a job that finishes them into the person mask (edge snap,
-        thin parts, largest component, small holes). The job needs nothing of the
-        segmenter's state, so it may run on another thread while the next frame is cut."""
         cfg = self.config
         h, w = frame.shape[:2]
         t = time.thread_time()
@@ -173,6 +162,23 @@ class Segmenter:
             labels, box = self._refine(frame, labels, cfg.scales[level], scale, cfg.band_px[level])
             t = time.thread_time()
         mask = labels if labels.shape == (h, w) else np.zeros((h, w), np.uint8)
+        t = self._tick("post", t)
+        snap_box, fine_gray = self._fine_gray or (None, None)
+        if cfg.edge_snap_px > 0 and mask.any() and snap_box is not None:
+            mask[snap_box] = snap_edges(
+                fine_gray,
+                np.ascontiguousarray(mask[snap_box]),
+                cfg.edge_snap_px,
+                cfg.edge_snap_window,
+                cfg.edge_snap_contrast,
+            )
+        t = self._tick("edge snap", t)
+        if cfg.thin_part_px > 0 and mask.any():
+            mask[box] = cut_thin_parts(np.ascontiguousarray(mask[box]), cfg.thin_part_px)
+        if mask.any():
+            keep = cfg.largest_component and len(cfg.scales) > 1
+            holes = int(cfg.fill_holes_max_area * h * w)
+            mask[box] = clean(np.ascontiguousarray(mask[box]), keep, holes)
         past = _Past(frame, mask, self._gray_now)
         if mask.any():
             x, y, bw, bh = cv2.boundingRect(np.ascontiguousarray(mask[box]))
@@ -180,32 +186,6 @@ class Segmenter:
         self.history = [*self.history[-1:], past]
         self._tick("post", t)
         self.frames += 1
-        snap_box, fine_gray = self._fine_gray or (None, None)
-        return mask, partial(self._finish, mask, box, snap_box, fine_gray)
-
-    def _finish(self, cut: np.ndarray, box, snap_box, fine_gray) -> np.ndarray:
-        """The person mask from a frame's cut (a new array: the cut stays history)."""
-        cfg = self.config
-        t = time.thread_time()
-        mask = cut.copy()
-        if not mask.any():
-            return mask
-        if cfg.edge_snap_px > 0 and snap_box is not None:
-            mask[snap_box] = snap_edges(
-                fine_gray,
-                np.ascontiguousarray(cut[snap_box]),
-                cfg.edge_snap_px,
-                cfg.edge_snap_window,
-                cfg.edge_snap_contrast,
-            )
-        if cfg.thin_part_px > 0 and mask.any():
-            mask[box] = cut_thin_parts(np.ascontiguousarray(mask[box]), cfg.thin_part_px)
-        if mask.any():
-            keep = cfg.largest_component and len(cfg.scales) > 1
-            holes = int(cfg.fill_holes_max_area * cut.size)
-            mask[box] = clean(np.ascontiguousarray(mask[box]), keep, holes)
-        with self._finish_lock:
-            self._tick("edge snap+clean-up (finish job)", t)
         return mask
 
     def _refine(self, frame, coarse: np.ndarray, coarse_scale: int, scale: int, radius: int):

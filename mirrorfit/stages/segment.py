@@ -1,8 +1,8 @@
 """`segment`: the person mask of every frame, by the learned tables and a graph cut per frame.
 
 Three things run side by side: a thread decodes frames (ffmpeg itself is a process), the
-main thread cuts, and a small pool finishes each cut into its mask (edge snap, clean-up) and
-writes the PNGs. Queues are bounded, so memory does not grow with the clip's length.
+main thread solves, and a small pool writes the PNGs. Queues are bounded, so memory does not
+grow with the clip's length.
 """
 
 import queue
@@ -121,12 +121,6 @@ class _Decoder(threading.Thread):
             yield item
 
 
-def _finish_and_write(finish, folder: Path, index: int) -> None:
-    """A writer thread's job: finish a frame's cut into its mask (edge snap, clean-up) and
-    write it; the solver meanwhile cuts the next frame."""
-    write_mask(folder, index, finish() * 255)
-
-
 def _count_frames(video: Path) -> tuple[int, tuple[int, int] | None]:
     """The frame count of a video file (one ffmpeg pass that copies the stream, no decoding;
     the decoder tells the size) or of a frame folder (with its size)."""
@@ -206,8 +200,8 @@ def run(
                         f"--frames {frames or ':'}: the video ended after {start + done} frames",
                     )
                 index, frame = item
-                _, finish = segmenter.cut(frame)
-                pending.append(writers.submit(_finish_and_write, finish, tmp, index))
+                mask = segmenter(frame)
+                pending.append(writers.submit(write_mask, tmp, index, mask * 255))
                 if len(pending) > 2 * config.writer_threads:
                     t = time.perf_counter()
                     pending.pop(0).result()
