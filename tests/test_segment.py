@@ -324,8 +324,8 @@ def test_search_window_gives_the_same_masks_on_a_steady_clip():
 
 
 def test_the_command_writes_what_the_segmenter_gives_frame_by_frame(clip, model, tmp_path):
-    # segment finishes each cut (edge snap, clean-up) on its writer threads while the next
-    # frame is cut: the masks must be those of the plain frame-by-frame call.
+    # segment decodes, cuts and writes on threads of their own: the masks must be those of
+    # the plain frame-by-frame call.
     out = tmp_path / "pred"
     small = tmp_path / "small.toml"
     small.write_text("[segment]\nscales = [4, 1]\nband_px = [4]\n")
