@@ -73,14 +73,30 @@ class SegmentConfig:
     shape_weight: float = 1.0
     shape_margin_px: float = 24.0
     shape_scale_px: float = 8.0
+    # Its other side: person pixels deeper than shape_inside_margin_px inside the previous
+    # silhouette gain shape_inside_weight nats per shape_scale_px (0: off).
+    shape_inside_weight: float = 0.0
+    shape_inside_margin_px: float = 12.0
     # Solve every pixel at 1/scales[0], then only a band around the boundary at each finer
     # scale; the last must be 1 (full resolution). [1]: one full-resolution solve.
     scales: tuple[int, ...] = (8, 2, 1)
-    band_px: tuple[int, ...] = (3, 2)  # band radius at scales[1:], in that scale's pixels
+    # Band radius at scales[1:], in that scale's pixels; the last may be 0: no cut at full
+    # resolution, the edge snap alone moves the upsampled boundary.
+    band_px: tuple[int, ...] = (3, 2)
     # With a previous mask, the coarse solve only looks this far (full-resolution pixels)
     # around its bounding box: the person moves a few tens of pixels per frame (0: always
     # the whole frame).
     search_margin_px: int = 128
+    # Edge snap: pixels this near the final boundary take the label the luma gives them
+    # (postprocess.snap_edges: full-resolution luma against 4:2:0 chroma's blurred edge;
+    # 0: off), comparing with the person and background means in a window of this radius,
+    # where those differ by at least edge_snap_contrast gray levels.
+    edge_snap_px: int = 2
+    edge_snap_window: int = 3
+    edge_snap_contrast: float = 10.0
+    # Cut off what hangs on the person by parts thinner than 2 thin_part_px + 1 pixels
+    # (postprocess.cut_thin_parts; 0: off).
+    thin_part_px: int = 0
     connectivity: int = 4  # 4 or 8 neighbours in the graph
     largest_component: bool = True  # keep only the largest foreground component
     fill_holes_max_area: float = 0.0005  # fill background holes up to this share of the image
@@ -96,18 +112,32 @@ class SegmentConfig:
             raise ConfigError(
                 f"segment.scales must fall to 1, each dividing the one before, got {list(s)}"
             )
-        if len(self.band_px) != len(s) - 1 or any(not 1 <= r <= 64 for r in self.band_px):
+        b = self.band_px
+        if len(b) != len(s) - 1 or any(not 1 <= r <= 64 for r in b[:-1]) or (b and b[-1] > 64):
             raise ConfigError(
-                f"segment.band_px needs one radius (1..64) per scale after the first, "
-                f"got {list(self.band_px)} for scales {list(s)}"
+                f"segment.band_px needs one radius (1..64; 0 for the last: no full-resolution "
+                f"cut) per scale after the first, got {list(b)} for scales {list(s)}"
             )
-        if self.shape_weight < 0 or self.shape_margin_px < 0 or self.shape_scale_px <= 0:
+        if b and b[-1] < 0 or (b and b[-1] == 0 and self.edge_snap_px == 0):
+            raise ConfigError("segment.band_px's last radius may be 0 only with the edge snap on")
+        if (
+            min(self.shape_weight, self.shape_margin_px) < 0
+            or min(self.shape_inside_weight, self.shape_inside_margin_px) < 0
+            or self.shape_scale_px <= 0
+        ):
             raise ConfigError(
-                "segment.shape_weight and shape_margin_px must not be negative, "
+                "segment.shape_weight, shape_margin_px, shape_inside_weight and "
+                "shape_inside_margin_px must not be negative, "
                 "shape_scale_px must be positive"
             )
         if self.search_margin_px < 0:
             raise ConfigError("segment.search_margin_px must not be negative")
+        if not 0 <= self.edge_snap_px <= 16 or not 1 <= self.edge_snap_window <= 16:
+            raise ConfigError("segment.edge_snap_px must be within 0..16, edge_snap_window 1..16")
+        if self.edge_snap_contrast < 0:
+            raise ConfigError("segment.edge_snap_contrast must not be negative")
+        if not 0 <= self.thin_part_px <= 16:
+            raise ConfigError("segment.thin_part_px must be within 0..16")
         if self.connectivity not in (4, 8):
             raise ConfigError("segment.connectivity must be 4 or 8")
         if not 0 <= self.fill_holes_max_area <= 1:

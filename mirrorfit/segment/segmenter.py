@@ -15,7 +15,7 @@ import numpy as np
 from mirrorfit.segment.config import SegmentConfig, TablesConfig
 from mirrorfit.segment.energy import LevelTables, solve, unary
 from mirrorfit.segment.features import FrameFeatures, Quantiser, scaled, scaled_labels
-from mirrorfit.segment.postprocess import fill_holes, largest_component
+from mirrorfit.segment.postprocess import clean, cut_thin_parts, largest_component, snap_edges
 
 
 def _full_box(scale: int, box) -> tuple[slice, slice]:
@@ -60,7 +60,9 @@ class Segmenter:
             raise ValueError(f"the model has no tables at scale 1/{missing[0]}")
         self.levels = {s: LevelTables.build(tables[s], config) for s in config.scales}
         self.history: list[_Past] = []  # newest last, at most two
-        self.seconds: dict[str, float] = {}  # wall seconds per part, summed over frames
+        # CPU seconds of this thread per part, summed over frames (CPU, not wall: the figures
+        # stay meaningful on a loaded machine; OpenCV's own worker threads are not counted).
+        self.seconds: dict[str, float] = {}
         self.parts: dict[int, dict[str, float]] = {s: {} for s in config.scales}
         self.frames = 0
 
@@ -68,14 +70,14 @@ class Segmenter:
         self.history = []
 
     def _tick(self, name: str, since: float) -> float:
-        now = time.perf_counter()
+        now = time.thread_time()
         self.seconds[name] = self.seconds.get(name, 0.0) + now - since
         return now
 
     def _solve(self, scale: int, image: np.ndarray, nodes, fixed, box) -> np.ndarray:
         """Labels of `image` (the frame at `scale`, cut to `box`): a cut over `nodes`."""
         lt = self.levels[scale]
-        t = time.perf_counter()
+        t = time.thread_time()
         feats = FrameFeatures(image, self.quantiser)
         past = self.history
         prev_gray = past[-1].gray(scale, box) if past else None
@@ -83,6 +85,8 @@ class Segmenter:
         prev2 = past[-2].labels(scale, box) if len(past) > 1 and lt.use["T"] else None
         if box == self._whole.get(scale):
             self._gray_now[scale] = feats.gray
+        if scale == 1:
+            self._fine_gray = (box, feats.gray)  # the edge snap's luma, of this box
         pix = np.flatnonzero(nodes)
         shape = None
         if prev1 is not None and scale == self.config.scales[0]:
@@ -108,18 +112,27 @@ class Segmenter:
     def _shape_prior(self, scale: int, previous: np.ndarray) -> np.ndarray | None:
         """F - B cost growing with the distance from the previous silhouette (labels at scale)."""
         cfg = self.config
-        if cfg.shape_weight <= 0 or not previous.any():
+        if (cfg.shape_weight <= 0 and cfg.shape_inside_weight <= 0) or not previous.any():
             return None
-        outside = np.ascontiguousarray(1 - previous)
-        distance = cv2.distanceTransform(outside, cv2.DIST_L2, 3) * np.float32(scale)
-        excess = np.maximum(distance - np.float32(cfg.shape_margin_px), 0)
-        return np.float32(cfg.shape_weight / cfg.shape_scale_px) * excess
+        cost = np.zeros(previous.shape, np.float32)
+        if cfg.shape_weight > 0:
+            outside = np.ascontiguousarray(1 - previous)
+            distance = cv2.distanceTransform(outside, cv2.DIST_L2, 3) * np.float32(scale)
+            excess = np.maximum(distance - np.float32(cfg.shape_margin_px), 0)
+            cost += np.float32(cfg.shape_weight / cfg.shape_scale_px) * excess
+        if cfg.shape_inside_weight > 0:
+            # Deep inside the previous silhouette the person is still there: a bonus, which
+            # keeps suit pixels whose colour the room shares (a suit-green box) from leaving.
+            depth = cv2.distanceTransform(previous, cv2.DIST_L2, 3) * np.float32(scale)
+            deep = np.maximum(depth - np.float32(cfg.shape_inside_margin_px), 0)
+            cost -= np.float32(cfg.shape_inside_weight / cfg.shape_scale_px) * deep
+        return cost
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """The person mask (H, W) uint8, 0/1, of the next frame."""
         cfg = self.config
         h, w = frame.shape[:2]
-        t = time.perf_counter()
+        t = time.thread_time()
         first = cfg.scales[0]
         h_first, w_first = h // first, w // first
         everything = (slice(0, h_first), slice(0, w_first))
@@ -128,6 +141,7 @@ class Segmenter:
         whole = scaled(frame, first)
         image = np.ascontiguousarray(whole[search])
         self._whole = {first: everything}
+        self._fine_gray = None
         self._gray_now = {first: cv2.cvtColor(whole, cv2.COLOR_RGB2GRAY)}
         labels = np.zeros((h_first, w_first), np.uint8)
         labels[search] = self._solve(
@@ -137,7 +151,7 @@ class Segmenter:
             np.zeros(image.shape[:2], np.uint8),
             search,
         )
-        t = time.perf_counter()
+        t = time.thread_time()
         if cfg.largest_component:
             labels = largest_component(labels)
         box = everything
@@ -146,14 +160,25 @@ class Segmenter:
             if not labels.any():
                 break
             labels, box = self._refine(frame, labels, cfg.scales[level], scale, cfg.band_px[level])
-            t = time.perf_counter()
-        if cfg.largest_component and len(cfg.scales) > 1 and labels.any():
-            labels[box] = largest_component(np.ascontiguousarray(labels[box]))
+            t = time.thread_time()
         mask = labels if labels.shape == (h, w) else np.zeros((h, w), np.uint8)
-        if cfg.fill_holes_max_area > 0 and mask.any():
-            mask[box] = fill_holes(
-                np.ascontiguousarray(mask[box]), int(cfg.fill_holes_max_area * h * w)
+        t = self._tick("post", t)
+        snap_box, fine_gray = self._fine_gray or (None, None)
+        if cfg.edge_snap_px > 0 and mask.any() and snap_box is not None:
+            mask[snap_box] = snap_edges(
+                fine_gray,
+                np.ascontiguousarray(mask[snap_box]),
+                cfg.edge_snap_px,
+                cfg.edge_snap_window,
+                cfg.edge_snap_contrast,
             )
+        t = self._tick("edge snap", t)
+        if cfg.thin_part_px > 0 and mask.any():
+            mask[box] = cut_thin_parts(np.ascontiguousarray(mask[box]), cfg.thin_part_px)
+        if mask.any():
+            keep = cfg.largest_component and len(cfg.scales) > 1
+            holes = int(cfg.fill_holes_max_area * h * w)
+            mask[box] = clean(np.ascontiguousarray(mask[box]), keep, holes)
         past = _Past(frame, mask, self._gray_now)
         if mask.any():
             x, y, bw, bh = cv2.boundingRect(np.ascontiguousarray(mask[box]))
@@ -165,7 +190,7 @@ class Segmenter:
 
     def _refine(self, frame, coarse: np.ndarray, coarse_scale: int, scale: int, radius: int):
         """Labels at `scale` from the labels at `coarse_scale`: a cut in a band of `radius`."""
-        t = time.perf_counter()
+        t = time.thread_time()
         k = coarse_scale // scale
         h, w = frame.shape[0] // scale, frame.shape[1] // scale
         bx, by, bw, bh = cv2.boundingRect(coarse)
@@ -173,15 +198,26 @@ class Segmenter:
         y0, y1 = max(0, by * k - pad), min(h, (by + bh) * k + pad)
         x0, x1 = max(0, bx * k - pad), min(w, (bx + bw) * k + pad)
         box = (slice(y0, y1), slice(x0, x1))
-        # The coarse labels of the box, scaled up: coarse pixel (y // k, x // k).
-        rows = np.minimum(np.arange(y0, y1) // k, coarse.shape[0] - 1)
-        cols = np.minimum(np.arange(x0, x1) // k, coarse.shape[1] - 1)
-        fixed = np.ascontiguousarray(coarse[np.ix_(rows, cols)])
+        # The coarse labels of the box, scaled up: coarse pixel (y // k, x // k) (rows and
+        # columns past the coarse image's last repeat it).
+        cy0, cx0 = y0 // k, x0 // k
+        cy1, cx1 = min(-(-y1 // k), coarse.shape[0]), min(-(-x1 // k), coarse.shape[1])
+        block = np.ascontiguousarray(coarse[cy0:cy1, cx0:cx1])
+        up = cv2.resize(block, None, fx=k, fy=k, interpolation=cv2.INTER_NEAREST)
+        fy, fx = y1 - cy0 * k, x1 - cx0 * k
+        if up.shape[0] < fy or up.shape[1] < fx:
+            up = np.pad(up, ((0, max(0, fy - up.shape[0])), (0, max(0, fx - up.shape[1]))), "edge")
+        fixed = np.ascontiguousarray(up[y0 - cy0 * k : fy, x0 - cx0 * k : fx])
+        crop = np.ascontiguousarray(frame[y0 * scale : y1 * scale, x0 * scale : x1 * scale])
+        labels = np.zeros((h, w), np.uint8)
+        if radius == 0:  # no cut at full resolution: the edge snap places the boundary
+            self._fine_gray = (box, cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY))
+            labels[box] = fixed
+            self._tick(f"band@1/{scale}", t)
+            return labels, box
         kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * radius + 1, 2 * radius + 1))
         nodes = cv2.dilate(fixed, kernel) != cv2.erode(fixed, kernel)
-        crop = np.ascontiguousarray(frame[y0 * scale : y1 * scale, x0 * scale : x1 * scale])
         image = scaled(crop, scale)
         t = self._tick(f"band@1/{scale}", t)
-        labels = np.zeros((h, w), np.uint8)
         labels[box] = self._solve(scale, image, nodes, fixed, box)
         return labels, box
