@@ -56,7 +56,10 @@ unpartial = rm -rf $(dir $(1)).$(basename $(notdir $(1))).*partial*
 
 DEMO_TRAIN_BVH := $(DEMO_TRAIN:%=$(DEMO)/motion/train_%.bvh)
 
+# Last, a sweep for leftovers that appeared after a stage's own clean-up: the ffmpeg of a killed
+# stage runs in its own process group, survives the kill and may still finish its file.
 demo: $(DEMO)/composite.mp4 $(DEMO)/evaluate.txt $(DEMO)/composite_frame.png
+	@find $(DEMO) -name '.*partial*' -prune -exec rm -rf {} +
 	@echo
 	@echo "final video:        $(DEMO)/composite.mp4 (debug overlay: $(DEMO)/composite_debug.mp4)"
 	@echo "evaluation report:  $(DEMO)/evaluate.txt, $(DEMO)/evaluate.json, plot $(DEMO)/evaluate.png"
@@ -120,9 +123,9 @@ $(DEMO)/composite.mp4: $(DEMO)/cloth.npz $(DEMO)/reconstructed.bvh $(DEMO)/test_
 		--features $(DEMO)/test_features.npz --out $@ $(Q)
 
 # One evaluate writes the plot and the figures (atomically) and the table (stdout, renamed
-# into place last): evaluate.txt stands for all three.
+# into place last): evaluate.txt stands for all three (whose leftovers are all .evaluate.*).
 $(DEMO)/evaluate.txt: $(DEMO)/reconstructed.bvh $(DEMO)/test/.complete
-	$(call unpartial,$@); $(call unpartial,$(DEMO)/evaluate.png); $(call unpartial,$(DEMO)/evaluate.json)
+	$(call unpartial,$@)
 	$(TIME) $(MIRRORFIT) evaluate --pred $< --label reconstructed --truth $(DEMO)/test/pose.bvh \
 		--json $(DEMO)/evaluate.json --plot $(DEMO)/evaluate.png $(Q) > $(DEMO)/.evaluate.txt.partial
 	mv $(DEMO)/.evaluate.txt.partial $@

@@ -22,10 +22,10 @@ from mirrorfit.io.video import probe_video, read_frames  # noqa: E402
 
 
 def label(image: np.ndarray, text: str) -> None:
-    for colour, thickness in (((0, 0, 0), 3), ((255, 255, 255), 1)):
-        cv2.putText(
-            image, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.55, colour, thickness, cv2.LINE_AA
-        )
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.55
+    (width, height), _ = cv2.getTextSize(text, font, scale, 1)
+    cv2.rectangle(image, (0, 0), (width + 14, height + 14), (0, 0, 0), -1)
+    cv2.putText(image, text, (7, height + 7), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
 
 
 def side_by_side(source: np.ndarray, result: np.ndarray, index: int, width: int) -> np.ndarray:

@@ -72,8 +72,10 @@ def demo(tmp_path_factory) -> Path:
     mirrorfit("reconstruct", "--video", test / "video.mp4", "--rvm", d / "rvm.npz",
               "--camera", test / "camera.json", "--features", d / "test_features.npz",
               "--out", d / "reconstructed.bvh")  # fmt: skip
+    # 20 solver steps a frame instead of 50: the cloth's own tests hold its quality; here the
+    # garment need only follow the reconstructed body (it saves a third of the test's time).
     mirrorfit("simulate", "--pose", d / "reconstructed.bvh", "--garment", "tshirt",
-              "--out", d / "cloth.npz")  # fmt: skip
+              "--substeps", 20, "--out", d / "cloth.npz")  # fmt: skip
     mirrorfit("composite", "--video", test / "video.mp4", "--cloth", d / "cloth.npz",
               "--camera", test / "camera.json", "--pose", d / "reconstructed.bvh",
               "--out", d / "composite.mp4")  # fmt: skip
