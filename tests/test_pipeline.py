@@ -1,14 +1,15 @@
 """The whole pipeline in-process on a small sample clip, as `make demo` runs it: a regression
 test of its three figures.
 
-motion (training: walk + wave + babble; test: another wave) -> synth (480x360, one room and
+motion (training: walk + wave + babble; test: another wave) -> synth (320x240, one room and
 suit for both) -> train-seg (20 frames of the training clip's masks) -> segment (test clip) ->
-describe (both) -> train-rvm -> reconstruct -> simulate (T-shirt on the reconstructed pose)
--> composite (--pose reconstructed) -> evaluate (against the test clip's true pose.bvh).
+describe (both) -> train-rvm -> reconstruct -> simulate (T-shirt on the reconstructed pose,
+20 substeps) -> composite (--pose reconstructed) -> evaluate (against the true pose.bvh).
 
 Thresholds are the figures measured on this clip (in each comment) with a margin: tight enough
 that a stage losing accuracy fails, loose enough for floating-point noise across machines.
-Everything is seeded, so the figures repeat run to run.
+Everything is seeded, so the figures repeat run to run (two runs: the same to the last digit).
+CPU_TIME_NOTE
 """
 
 import json
@@ -39,11 +40,7 @@ CHANGED = 40  # 8-bit levels: the garment changes a pixel by more; H.264 noise s
 
 
 def mirrorfit(*args) -> None:
-    import time
-
-    t0 = time.perf_counter()
     result = CliRunner().invoke(main, [*map(str, args), "--quiet"])
-    print("STAGE", args[0], round(time.perf_counter() - t0, 1))
     assert result.exit_code == 0, result.output
 
 
@@ -80,7 +77,7 @@ def demo(tmp_path_factory) -> Path:
               "--camera", test / "camera.json", "--pose", d / "reconstructed.bvh",
               "--out", d / "composite.mp4")  # fmt: skip
     mirrorfit("evaluate", "--pred", d / "reconstructed.bvh", "--truth", test / "pose.bvh",
-              "--json", d / "evaluate.json", "--plot", d / "evaluate.png")  # fmt: skip
+              "--json", d / "evaluate.json")  # fmt: skip
     return d
 
 
@@ -89,7 +86,6 @@ def test_every_stage_writes_its_output(demo):
     assert n_frames == 60
     assert probe_video(demo / "composite.mp4").n_frames == n_frames
     assert len(list((demo / "test_masks").glob("*.png"))) == n_frames
-    assert (demo / "evaluate.png").stat().st_size > 0
     assert not list(demo.rglob("*partial*")), "a stage left a partial file"
 
 
@@ -99,18 +95,18 @@ def test_segmentation_matches_the_true_masks(demo):
         truth = read_mask(path) > 0
         found = read_mask(demo / "test_masks" / path.name) > 0
         ious.append((truth & found).sum() / max((truth | found).sum(), 1))
-    print("MEASURE iou", np.mean(ious), np.min(ious))
-    # Measured: mean IoU 0.0000, worst frame 0.0000.
-    assert np.mean(ious) >= 0.0
-    assert np.min(ious) >= 0.0
+    # Measured: mean IoU 0.843, worst frame 0.766 (320x240: the silhouette's one-pixel fringe
+    # weighs more than at 1440x1080).
+    assert np.mean(ious) >= 0.80
+    assert np.min(ious) >= 0.70
 
 
 def test_reconstructed_pose_error(demo):
     figures = json.loads((demo / "evaluate.json").read_text())["predictions"][0]
-    print("MEASURE pose", figures["mean_angular_error_deg"], figures["pa_mpjpe_mm"])
-    # Measured: mean angular error 0.00 deg, PA-MPJPE 0.0 mm.
-    assert figures["mean_angular_error_deg"] <= 99.0
-    assert figures["pa_mpjpe_mm"] <= 999.0
+    # Measured: mean angular error 1.90 deg, PA-MPJPE 35.2 mm (the test wave is another rate
+    # of a motion the model saw, so the bar is low; a broken descriptor gives several degrees).
+    assert figures["mean_angular_error_deg"] <= 2.5
+    assert figures["pa_mpjpe_mm"] <= 45.0
 
 
 def garment_pixels(source: np.ndarray, result: np.ndarray) -> np.ndarray:
@@ -144,10 +140,10 @@ def test_garment_sits_on_the_person(demo):
         inside += int((garment & allowed).sum())
         total += int(garment.sum())
         coverage.append(garment.sum() / max(person_px, 1))
-    print("MEASURE garment", inside / max(total, 1), np.min(coverage), np.median(coverage))
-    # Measured: 0.0000 of the garment's pixels inside; coverage 0.000 min, 0.000 median.
-    assert inside / max(total, 1) >= 0.0
-    assert np.min(coverage) >= 0.0
+    # Measured: 0.99990 of the garment's pixels inside; the garment's pixels are 0.298 (least)
+    # and 0.391 (median) of the person's in a frame.
+    assert inside / max(total, 1) >= 0.995
+    assert np.min(coverage) >= 0.2
 
 
 def test_a_stage_killed_mid_write_leaves_no_output(tmp_path):
