@@ -219,7 +219,11 @@ def demo_section(work: Path) -> list[str]:
     for line in log.read_text().splitlines():
         entry = json.loads(line)
         argv = entry["argv"]
-        stage = next((a for a in argv if a in DEMO_FRAMES or a == "motion"), argv[0])
+        stage = next((a for a in argv if a in DEMO_FRAMES or a == "motion"), None)
+        if stage is None:  # not a mirrorfit stage (the README picture)
+            name = next((Path(a).name for a in argv if a.endswith(".py")), Path(argv[0]).name)
+            rows.append([name, "-", f(entry["wall_s"], 1), f(entry["cpu_s"], 1), "-"])
+            continue
         if stage == "motion":
             rows.append([f"motion {argv[argv.index('motion') + 1]}", "-", f(entry["wall_s"], 1),
                          f(entry["cpu_s"], 1), "-"])  # fmt: skip

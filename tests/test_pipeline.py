@@ -9,7 +9,8 @@ describe (both) -> train-rvm -> reconstruct -> simulate (T-shirt on the reconstr
 Thresholds are the figures measured on this clip (in each comment) with a margin: tight enough
 that a stage losing accuracy fails, loose enough for floating-point noise across machines.
 Everything is seeded, so the figures repeat run to run (two runs: the same to the last digit).
-CPU_TIME_NOTE
+It costs 56 s of CPU (user + system, ffmpeg included; 5 min of wall time on the shared 2-core
+machine under a load average of 23-28, where it got 18 % of a core).
 """
 
 import json
