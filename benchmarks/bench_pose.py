@@ -244,7 +244,7 @@ def train_basis_sweep(
     from mirrorfit.io.features import read_features
     from mirrorfit.io.rvm_model import load_pose_model, save_pose_model
     from mirrorfit.rvm.config import TrainRVMConfig
-    from mirrorfit.rvm.model import PoseModel, make_descriptor, make_regressor
+    from mirrorfit.rvm.model import PoseModel, make_descriptor, make_regressor, output_scale
     from mirrorfit.skeleton.model import Motion
     from mirrorfit.skeleton.pose_vector import PoseEncoder
     from mirrorfit.stages.train_rvm import concat_features
@@ -284,7 +284,8 @@ def train_basis_sweep(
         t0 = time.perf_counter()
         overrides = {"descriptor": {"kind": kind}, "regressor": {"n_basis": basis}}
         config = load_config(TrainRVMConfig, None, overrides, "train_rvm")
-        regressor = make_regressor(config).fit(x, targets)
+        scale = output_scale(config, targets.shape[1])  # as train-rvm
+        regressor = make_regressor(config).fit(x, targets, scale, descriptor.part_sizes)
         out = models / f"rvm_{kind}_{basis}.npz"
         save_pose_model(out, PoseModel(descriptor, regressor, encoder, skin, describe_config),
                         to_dict(config))  # fmt: skip

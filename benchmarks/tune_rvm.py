@@ -9,7 +9,8 @@ RegressorConfig fields. Prints per variant: mean absolute angle error (degrees, 
 the regressed rotation channels, from the pose vectors' (sin, cos) pairs) on the validation
 and training frames, PA-MPJPE on the validation frames (mm, over the limbs' joints and the
 head, after a similarity Procrustes per frame, the pose vectors decoded to motions),
-relevant vectors, and times.
+relevant vectors, and times. With --smooth S1,S2 (seconds) the validation predictions are
+also scored after reconstruct's temporal prior (mirrorfit.reconstruct.smooth, per clip).
 """
 
 import argparse
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mirrorfit.config import from_dict
+from mirrorfit.reconstruct.smooth import smooth_vectors
 from mirrorfit.rvm.config import DescriptorConfig, RegressorConfig, TrainRVMConfig
 from mirrorfit.rvm.kmeans import nearest
 from mirrorfit.rvm.model import make_descriptor, make_regressor, output_scale
@@ -74,6 +76,16 @@ def pa_mpjpe_mm(pred, truth, items, encoder, joints) -> float:
     return float(np.concatenate(errors).mean())
 
 
+def renormalised(vectors: np.ndarray) -> np.ndarray:
+    """Each (sin, cos) pair divided by its length (as the decoder does)."""
+    out = vectors.copy()
+    norm = np.hypot(out[:, 3::2], out[:, 4::2])
+    norm = np.where(norm > 0, norm, 1.0)
+    out[:, 3::2] /= norm
+    out[:, 4::2] /= norm
+    return out
+
+
 def parse_variant(text: str) -> TrainRVMConfig:
     descriptor, regressor = {}, {}
     d_fields = {f.name: f for f in dataclasses.fields(DescriptorConfig)}
@@ -122,6 +134,7 @@ def main() -> None:
     parser.add_argument("--train-step", type=int, default=1, help="every so many frames")
     parser.add_argument("--val-step", type=int, default=1)
     parser.add_argument("--features-name", default="features.npz", help="file in each clip")
+    parser.add_argument("--smooth", default="", help="temporal prior sigmas (s), comma-separated")
     args = parser.parse_args()
     folders = sorted(p.parent for p in args.clips.glob(f"*/{args.features_name}"))
     if args.max_clips:
@@ -181,12 +194,15 @@ def main() -> None:
             n_hog = config.descriptor.n_hog
             x_train = np.concatenate([fc[0][:, :-4], hog[0][:, :n_hog], fc[0][:, -4:]], axis=1)
             x_val = np.concatenate([fc[1][:, :-4], hog[1][:, :n_hog], fc[1][:, -4:]], axis=1)
+            parts = [fc[0].shape[1] - 4, n_hog, 4]
         else:
             x_train, x_val = part(config, config.descriptor.kind)
+            n_box = 4 * (config.descriptor.kind != "silhouette" or config.descriptor.sil_box)
+            parts = [x_train.shape[1] - n_box] + [n_box] * (n_box > 0)
         t_desc = time.perf_counter() - t0
         t0 = time.perf_counter()
         regressor = make_regressor(config).fit(
-            x_train, y_train, output_scale(config, y_train.shape[1])
+            x_train, y_train, output_scale(config, y_train.shape[1]), parts
         )
         t_rvm = time.perf_counter() - t0
         pred = regressor.predict(x_val)
@@ -195,11 +211,25 @@ def main() -> None:
         err_nn = angle_error_deg(y_train[nn], y_val)
         err_train = angle_error_deg(regressor.predict(x_train), y_train)
         pa_val = pa_mpjpe_mm(pred, y_val, val_items, encoder, joints)
+        smoothed = ""
+        for sigma in filter(None, args.smooth.split(",")):
+            out, start = pred.copy(), 0
+            for item in val_items:
+                u = _usable(item.features)
+                rows = slice(start, start + int(u.sum()))
+                out[rows] = smooth_vectors(pred[rows], np.flatnonzero(u) * 0.04, float(sigma))
+                start = rows.stop
+            out = renormalised(out)
+            smoothed += (
+                f"  smooth {sigma} s: {angle_error_deg(out, y_val):.2f} deg, "
+                f"PA {pa_mpjpe_mm(out, y_val, val_items, encoder, joints):.1f} mm"
+            )
         print(
             f"{text:50s} val {err_val:6.2f} deg  PA {pa_val:5.1f} mm  train {err_train:6.2f} deg  "
             f"1-NN {err_nn:6.2f}  "
             f"{regressor.n_relevant_:4d}/{len(regressor.basis_)} relevant  "
-            f"width {regressor.width_:.3f}  descriptor {t_desc:.0f} s  rvm {t_rvm:.0f} s",
+            f"width {regressor.width_:.3f}  descriptor {t_desc:.0f} s  rvm {t_rvm:.0f} s"
+            + smoothed,
             flush=True,
         )
 

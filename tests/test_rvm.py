@@ -116,3 +116,22 @@ def test_output_scale_sets_the_units_of_the_shared_noise():
     np.testing.assert_allclose(model.noise_std_[1:], model.noise_std_[1])
     x_new, clean_new, _ = sparse_problem(seed=5)
     assert np.sqrt(np.mean((model.predict(x_new) - clean_new) ** 2)) < 0.03
+
+
+def test_part_scale_lets_a_narrow_part_count_and_round_trips():
+    # The target depends only on two columns that spread 100x less than two noise columns:
+    # one kernel width over all columns cannot see them; a width per part can.
+    rng = np.random.default_rng(6)
+    signal = rng.uniform(-0.01, 0.01, (600, 2))
+    x = np.concatenate([rng.uniform(-1, 1, (600, 2)), signal], axis=1)
+    y = np.sin(300 * signal[:, 0]) + np.cos(300 * signal[:, 1])
+    train, test = slice(0, 400), slice(400, None)
+    errors = {}
+    for scale in ("none", "median"):
+        model = RVMRegressor(n_basis=200, part_scale=scale).fit(x[train], y[train], parts=[2, 2])
+        errors[scale] = np.sqrt(np.mean((model.predict(x[test])[:, 0] - y[test]) ** 2))
+        restored = RVMRegressor.from_arrays(model.get_params(), model.to_arrays())
+        np.testing.assert_array_equal(restored.predict(x[test]), model.predict(x[test]))
+    assert errors["median"] < 0.5 * errors["none"]
+    with pytest.raises(ValueError, match="add up"):
+        RVMRegressor(part_scale="median").fit(x, y, parts=[2, 3])

@@ -166,6 +166,16 @@ def test_model_round_trip_same_predictions_and_format_refusals(tmp_path, small_c
         load_pose_model(tmp_path / "newer.npz")
     with pytest.raises(InputError, match="no such"):
         load_pose_model(tmp_path / "missing.npz")
+    # Version 1 models (before part scaling) still load, their columns unscaled.
+    old = {k: v for k, v in pose_model_arrays(model, {}).items() if "column_scale" not in k}
+    old["format_version"] = np.array(1)
+    np.savez(tmp_path / "v1.npz", **old)
+    np.testing.assert_array_equal(load_pose_model(tmp_path / "v1.npz").regressor.column_scale_, 1)
+    del arrays["regressor_column_scale"]
+    arrays["format_version"] = np.array(2)
+    np.savez(tmp_path / "broken.npz", **arrays)
+    with pytest.raises(InputError, match="column_scale"):
+        load_pose_model(tmp_path / "broken.npz")
 
 
 def test_bad_inputs_give_one_error_line_and_no_model(tmp_path):

@@ -23,7 +23,7 @@ from mirrorfit.rvm.regressor import RVMRegressor
 from mirrorfit.skeleton.pose_vector import PoseEncoder
 
 RVM_FORMAT = "mirrorfit.rvm"
-RVM_FORMAT_VERSION = 1
+RVM_FORMAT_VERSION = 2  # 2: regressor_column_scale (part scaling); 1 read as all ones
 
 
 def _text(value) -> np.ndarray:
@@ -62,6 +62,10 @@ def _prefixed(arrays: dict, prefix: str) -> dict:
 def load_pose_model(path: str | Path) -> PoseModel:
     """The PoseModel in rvm.npz; a wrong, newer or broken file is an InputError."""
     arrays = read_artifact(path, RVM_FORMAT, RVM_FORMAT_VERSION, "an RVM pose model")
+    if int(arrays["format_version"]) < 2:  # version 1: no part scaling, columns as they are
+        arrays = {k: v for k, v in arrays.items() if k != "regressor_column_scale"}
+    elif "regressor_column_scale" not in arrays:
+        raise InputError(path, "broken RVM model (no regressor_column_scale)")
     try:
         encoder = PoseEncoder.from_dict(json.loads(str(arrays["encoder"])))
         descriptor = FrameDescriptor.from_arrays(_prefixed(arrays, "descriptor_"))

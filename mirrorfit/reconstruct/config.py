@@ -34,11 +34,26 @@ class RigidConfig:
 
 
 @dataclass
+class TemporalConfig:
+    """The temporal prior: regressed pose vectors smoothed over neighbouring frames."""
+
+    smooth_s: float = 0.1  # Gaussian sigma in seconds over the valid frames; 0: none
+    root: bool = True  # the root's image position and depth are smoothed too
+
+    def validate(self) -> None:
+        if not 0 <= self.smooth_s <= 2:
+            raise ConfigError(
+                f"reconstruct.temporal.smooth_s must be within [0, 2] s, got {self.smooth_s}"
+            )
+
+
+@dataclass
 class ReconstructConfig:
     chunk_frames: int = 256  # frames regressed by one matrix product
     workers: int = 2  # threads computing per-frame features and skin blobs
     read_ahead: int = 8  # decoded frames and masks queued ahead of the workers
     rigid: RigidConfig = field(default_factory=RigidConfig)
+    temporal: TemporalConfig = field(default_factory=TemporalConfig)
     seed: int = 0  # nothing is random; kept for the record
 
     def validate(self) -> None:
@@ -49,3 +64,4 @@ class ReconstructConfig:
         if self.read_ahead < 1:
             raise ConfigError("reconstruct.read_ahead must be >= 1")
         self.rigid.validate()
+        self.temporal.validate()

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 from mirrorfit.errors import ConfigError
 from mirrorfit.rvm.descriptors import HOG_MODES, KINDS, NORMS
-from mirrorfit.rvm.regressor import KERNELS
+from mirrorfit.rvm.regressor import KERNELS, PART_SCALES
 
 OUTPUT_SCALES = ("root", "all")
 
@@ -32,6 +32,8 @@ class DescriptorConfig:
     fc_place: float = 0.3  # weight of each marker's place in the box ((x, y) - box corner) /
     # box height, appended to its FC histogram before quantising; 0: a bag of words (older)
     hog_place: float = 0.4  # the same for each HOG block's centre (hog_mode block)
+    fc_class: float = 0.0  # weight of the marker's own colour (one-hot) appended to its FC
+    # histogram before quantising (the histogram holds only its neighbours' colours); 0: none
     norm: str = "l2"  # codebook votes: l2 (divided by their length) | hellinger (sqrt shares)
     codebook_rows: int = 60000  # histograms at most (drawn at random) per codebook's k-means
     codebook_frames: int = 10000  # frames at most those are drawn from
@@ -44,8 +46,8 @@ class DescriptorConfig:
             raise ConfigError(f"descriptor.hog_mode: {self.hog_mode!r} is not frame or block")
         if self.norm not in NORMS:
             raise ConfigError(f"descriptor.norm: {self.norm!r} is not l2 or hellinger")
-        if self.fc_place < 0 or self.hog_place < 0:
-            raise ConfigError("descriptor: fc_place and hog_place must be >= 0")
+        if self.fc_place < 0 or self.hog_place < 0 or self.fc_class < 0:
+            raise ConfigError("descriptor: fc_place, hog_place and fc_class must be >= 0")
         if min(self.n_fc, self.n_hog, self.n_sil, self.votes, self.kmeans_iter) < 1:
             raise ConfigError("descriptor: codebook sizes, votes and kmeans_iter must be >= 1")
         if not (self.fc_radius > 0 and 0 < self.fc_inner < 1):
@@ -69,6 +71,8 @@ class RegressorConfig:
     tol: float = 1e-7  # stop below this log-likelihood gain per output and frame
     refresh_every: int = 25  # noise re-estimated, posterior recomputed every so many updates
     kmeans_iter: int = 15  # Lloyd iterations of the basis selection
+    part_scale: str = "median"  # median: each descriptor part (FC, HOG, box; shape contexts,
+    # box) divided by its own median distance before the kernel | none: the parts as they are
     output_scale: str = "root"  # root: (sin, cos) values as they are, the root's position and
     # depth divided by their spread, all sharing one noise level | all: every output by its spread
 
@@ -77,6 +81,8 @@ class RegressorConfig:
             raise ConfigError(f"regressor.output_scale: {self.output_scale!r} is not root or all")
         if self.kernel not in KERNELS:
             raise ConfigError(f"regressor.kernel: {self.kernel!r} is not gaussian or linear")
+        if self.part_scale not in PART_SCALES:
+            raise ConfigError(f"regressor.part_scale: {self.part_scale!r} is not none or median")
         if self.n_basis < 1 or self.max_iter < 1 or self.refresh_every < 1:
             raise ConfigError("regressor: n_basis, max_iter and refresh_every must be >= 1")
         if self.width < 0 or self.width_scale <= 0 or self.tol < 0:

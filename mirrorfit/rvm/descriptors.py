@@ -156,6 +156,7 @@ class FrameDescriptor:
         box_weight: float = 1.0,
         fc_place: float = 0.3,
         hog_place: float = 0.4,
+        fc_class: float = 0.0,
         norm: str = "l2",
         codebook_rows: int = 60_000,
         codebook_frames: int = 10_000,
@@ -176,6 +177,7 @@ class FrameDescriptor:
         self.box_weight = box_weight
         self.fc_place = fc_place
         self.hog_place = hog_place
+        self.fc_class = fc_class
         self.norm = norm
         self.codebook_rows = codebook_rows
         self.codebook_frames = codebook_frames
@@ -184,8 +186,8 @@ class FrameDescriptor:
 
     PARAMS = (
         "kind", "n_fc", "n_hog", "n_sil", "votes", "fc_radius", "fc_inner", "sc_inner",
-        "sc_outer", "hog_mode", "sil_box", "box_weight", "fc_place", "hog_place", "norm",
-        "codebook_rows", "codebook_frames",
+        "sc_outer", "hog_mode", "sil_box", "box_weight", "fc_place", "hog_place", "fc_class",
+        "norm", "codebook_rows", "codebook_frames",
         "kmeans_iter", "random_state",
     )  # fmt: skip
 
@@ -202,6 +204,13 @@ class FrameDescriptor:
         }[self.kind]
 
     @property
+    def part_sizes(self) -> list[int]:
+        """Column counts of the descriptor's parts, in order (e.g. FC 200, HOG 100, box 4)."""
+        self._check_fitted()
+        sizes = [len(self.codebooks_[p].centers_) for p in self.parts]
+        return sizes + [4] * self.uses_box
+
+    @property
     def uses_box(self) -> bool:
         return self.kind != "silhouette" or self.sil_box
 
@@ -214,8 +223,8 @@ class FrameDescriptor:
             raise ValueError(f"hog_mode must be frame or block, not {self.hog_mode!r}")
         if self.norm not in NORMS:
             raise ValueError(f"norm must be l2 or hellinger, not {self.norm!r}")
-        if self.fc_place < 0 or self.hog_place < 0:
-            raise ValueError("fc_place and hog_place must be >= 0")
+        if self.fc_place < 0 or self.hog_place < 0 or self.fc_class < 0:
+            raise ValueError("fc_place, hog_place and fc_class must be >= 0")
         if min(self.n_fc, self.n_hog, self.n_sil, self.votes) < 1:
             raise ValueError("codebook sizes and votes must be at least 1")
         if not (0 < self.fc_inner < 1 and self.fc_radius > 0 and 0 < self.sc_inner < self.sc_outer):
@@ -234,13 +243,19 @@ class FrameDescriptor:
             radius,
             self.fc_inner,
         )
-        if self.fc_place <= 0:
+        if self.fc_place <= 0 and self.fc_class <= 0:
             return rows, owner
         offsets = features.marker_offsets
         index = np.concatenate([np.arange(offsets[f], offsets[f + 1]) for f in frames] + [[]])
+        index = index.astype(np.int64)
+        if self.fc_class > 0:  # the marker's own colour, one-hot, beside its neighbours'
+            own = np.clip(features.marker_class[index].astype(np.int64), 0, 2)
+            rows = _with_place(rows, np.eye(3)[own], self.fc_class)
+        if self.fc_place <= 0:
+            return rows, owner
         box = features.box[frames].astype(np.float64)[owner]
         height = np.where(box[:, 3] > 0, box[:, 3], 1.0)
-        xy = features.marker_xy[index.astype(np.int64)].astype(np.float64)
+        xy = features.marker_xy[index].astype(np.float64)
         place = (xy - box[:, :2]) / height[:, None]
         return _with_place(rows, place, self.fc_place), owner
 
@@ -359,7 +374,7 @@ class FrameDescriptor:
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "FrameDescriptor":
         params = json.loads(str(arrays["params"]))
         # Models saved before spatial words and norms were bags of words with l2 votes.
-        params = {"fc_place": 0.0, "hog_place": 0.0, "norm": "l2", **params}
+        params = {"fc_place": 0.0, "hog_place": 0.0, "fc_class": 0.0, "norm": "l2", **params}
         descriptor = cls(**params)
         descriptor._validate()
         descriptor.codebooks_ = {

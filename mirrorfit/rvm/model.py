@@ -43,6 +43,7 @@ def make_descriptor(config: TrainRVMConfig) -> FrameDescriptor:
         box_weight=d.box_weight,
         fc_place=d.fc_place,
         hog_place=d.hog_place,
+        fc_class=d.fc_class,
         norm=d.norm,
         codebook_rows=d.codebook_rows,
         codebook_frames=d.codebook_frames,
@@ -73,5 +74,6 @@ def make_regressor(config: TrainRVMConfig) -> RVMRegressor:
         tol=r.tol,
         refresh_every=r.refresh_every,
         kmeans_iter=r.kmeans_iter,
+        part_scale=r.part_scale,
         random_state=config.seed,
     )

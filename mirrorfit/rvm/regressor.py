@@ -26,6 +26,7 @@ from mirrorfit.rvm.kmeans import KMeans, nearest, squared_distances
 from mirrorfit.skeleton.pose_vector import NotFittedError
 
 KERNELS = ("gaussian", "linear")
+PART_SCALES = ("none", "median")
 DESIGN_CHUNK = 4096  # rows of the design matrix formed at a time
 
 
@@ -39,12 +40,20 @@ class RVMRegressor:
     bias: add a constant basis function; max_iter: basis updates at most; tol: stop when no
     update raises the log marginal likelihood by more than tol per output and frame;
     refresh_every: re-estimate the noise and recompute the posterior from scratch every so
-    many updates; kmeans_iter: Lloyd iterations of the basis selection; random_state: seed.
+    many updates; kmeans_iter: Lloyd iterations of the basis selection; part_scale: "none",
+    or "median": with `fit`'s parts (the descriptor's column counts per part, e.g. FC, HOG,
+    box), each part's columns are divided by that part's median distance between training
+    rows before the kernel, so the Gaussian is a product of one Gaussian per part, each as
+    wide as its own part's spread (otherwise the part with the widest distances sets the
+    kernel alone: the 4 box values spread ~8x less than the unit-length histograms);
+    random_state: seed.
 
     After `fit`: relevance_ (indices into basis_ of the kept basis functions), n_relevant_,
     basis_ (S, D), basis_index_ (training rows they came from), relevance_vectors_
     (n_relevant_, D), weights_ (n_relevant_ + bias, V), intercept_used_ (bias kept),
-    width_, noise_std_ (V,), alpha_, n_iter_, converged_, fit_seconds_ (dict of phases).
+    width_, noise_std_ (V,), alpha_, n_iter_, converged_, fit_seconds_ (dict of phases),
+    column_scale_ (D,): what each column is multiplied by before the kernel (ones for
+    part_scale "none"); basis_ and relevance_vectors_ are in those scaled units.
     """
 
     def __init__(
@@ -59,6 +68,7 @@ class RVMRegressor:
         tol: float = 1e-7,
         refresh_every: int = 25,
         kmeans_iter: int = 15,
+        part_scale: str = "none",
         random_state: int = 0,
     ):
         self.n_basis = n_basis
@@ -70,6 +80,7 @@ class RVMRegressor:
         self.tol = tol
         self.refresh_every = refresh_every
         self.kmeans_iter = kmeans_iter
+        self.part_scale = part_scale
         self.random_state = random_state
 
     # --- design matrix -------------------------------------------------------
@@ -92,16 +103,23 @@ class RVMRegressor:
     # --- fitting ---------------------------------------------------------------
 
     def fit(
-        self, X: np.ndarray, Y: np.ndarray, y_scale: np.ndarray | None = None
+        self,
+        X: np.ndarray,
+        Y: np.ndarray,
+        y_scale: np.ndarray | None = None,
+        parts: list[int] | None = None,
     ) -> "RVMRegressor":
         """Learn from descriptors X (n, d) and targets Y (n, v) or (n,).
 
         y_scale: (v,) units the outputs are measured in before they share one noise level
         (each output's noise is taken proportional to it); None: each output's spread.
-        Entries <= 0 also take the output's spread.
+        Entries <= 0 also take the output's spread. parts: column counts of the descriptor's
+        parts (summing to d), for part_scale "median"; None: one part.
         """
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, not {self.kernel!r}")
+        if self.part_scale not in PART_SCALES:
+            raise ValueError(f"part_scale must be none or median, not {self.part_scale!r}")
         if self.n_basis < 1:
             raise ValueError("n_basis must be at least 1")
         X = np.asarray(X, dtype=np.float64)
@@ -114,6 +132,8 @@ class RVMRegressor:
             raise ValueError("X and Y must be finite")
         seconds = {}
         t0 = time.perf_counter()
+        self.column_scale_ = self._column_scale(X, parts)
+        X = X * self.column_scale_
         self.basis_index_ = self._choose_basis(X)
         self.basis_ = X[self.basis_index_]
         seconds["basis"] = time.perf_counter() - t0
@@ -169,6 +189,21 @@ class RVMRegressor:
         rows = nearest(km.cluster_centers_, X)[0][:, 0]
         return np.unique(rows)  # two centres may share their nearest row
 
+    def _column_scale(self, X: np.ndarray, parts: list[int] | None) -> np.ndarray:
+        scale = np.ones(X.shape[1])
+        if self.part_scale == "none":
+            return scale
+        parts = [X.shape[1]] if parts is None else list(parts)
+        if sum(parts) != X.shape[1] or min(parts) < 1:
+            raise ValueError(f"parts {parts} do not add up to the {X.shape[1]} columns")
+        rng = np.random.default_rng(self.random_state)
+        sample = X[rng.choice(len(X), min(len(X), 2000), replace=False)]
+        start = 0
+        for size in parts:
+            scale[start : start + size] = 1.0 / _median_distance(sample[:, start : start + size])
+            start += size
+        return scale
+
     def _choose_width(self) -> float:
         if self.width is not None:
             if self.width <= 0:
@@ -178,10 +213,7 @@ class RVMRegressor:
         sample = self.basis_
         if len(sample) > 2000:
             sample = sample[rng.choice(len(sample), 2000, replace=False)]
-        d = np.sqrt(squared_distances(sample, sample)[np.triu_indices(len(sample), 1)])
-        d = d[d > 0]
-        median = float(np.median(d)) if len(d) else 1.0
-        return self.width_scale * median
+        return self.width_scale * _median_distance(sample)
 
     # --- prediction ------------------------------------------------------------
 
@@ -197,6 +229,7 @@ class RVMRegressor:
             raise ValueError(
                 f"X must be (n, {self.relevance_vectors_.shape[1]}), not {np.shape(X)}"
             )
+        X = X * self.column_scale_
         return self._design(X, self.relevance_vectors_, self.width_, self.intercept_used_)
 
     def predict(self, X: np.ndarray, return_std: bool = False):
@@ -223,6 +256,7 @@ class RVMRegressor:
             "y_mean": self.y_mean_,
             "y_scale": self.y_scale_,
             "width": np.array(self.width_),
+            "column_scale": self.column_scale_,
             "beta": np.array(self.beta_),
             "intercept_used": np.array(self.intercept_used_),
             "n_iter": np.array(self.n_iter_),
@@ -234,7 +268,7 @@ class RVMRegressor:
             k: getattr(self, k)
             for k in (
                 "n_basis", "kernel", "width", "width_scale", "bias", "max_iter", "tol",
-                "refresh_every", "kmeans_iter", "random_state",
+                "refresh_every", "kmeans_iter", "part_scale", "random_state",
             )
         }  # fmt: skip
 
@@ -252,12 +286,21 @@ class RVMRegressor:
         model.y_mean_ = np.asarray(arrays["y_mean"], dtype=np.float64)
         model.y_scale_ = np.asarray(arrays["y_scale"], dtype=np.float64)
         model.width_ = float(arrays["width"])
+        n_columns = model.basis_.shape[1]  # models before part scaling: all ones
+        model.column_scale_ = np.asarray(arrays.get("column_scale", np.ones(n_columns)), float)
         model.beta_ = float(arrays["beta"])
         model.noise_std_ = model.y_scale_ / np.sqrt(model.beta_)
         model.intercept_used_ = bool(arrays["intercept_used"])
         model.n_iter_ = int(arrays["n_iter"])
         model.converged_ = bool(arrays["converged"])
         return model
+
+
+def _median_distance(rows: np.ndarray) -> float:
+    """The median of the nonzero distances between `rows` (1 when there are none)."""
+    d = np.sqrt(squared_distances(rows, rows)[np.triu_indices(len(rows), 1)])
+    d = d[d > 0]
+    return float(np.median(d)) if len(d) else 1.0
 
 
 class _FastRVM:

@@ -32,6 +32,7 @@ from mirrorfit.progress import Progress, no_progress
 from mirrorfit.reconstruct.config import ReconstructConfig
 from mirrorfit.reconstruct.fill import frame_ranges, nearest_valid
 from mirrorfit.reconstruct.rigid import anchor_points, rigid_shifts, shift_body, skin_anchors
+from mirrorfit.reconstruct.smooth import smooth_vectors
 from mirrorfit.skeleton.kinematics import forward_kinematics
 from mirrorfit.skeleton.model import Motion
 
@@ -355,7 +356,10 @@ def _poses(track: _Track, model, camera: Camera, frame_time: float, config, vide
         raise InputError(video, "no frame has both a person and markers")
     good = np.flatnonzero(valid)
     encoder = model.encoder
-    motion = encoder.decode(vectors[good], camera, boxes[good], frame_time)
+    # The temporal prior over the valid frames (their times keep the gaps' lengths).
+    columns = slice(None) if config.temporal.root else slice(3, None)
+    regressed = smooth_vectors(vectors[good], good * frame_time, config.temporal.smooth_s, columns)
+    motion = encoder.decode(regressed, camera, boxes[good], frame_time)
     corrected = 0
     if config.rigid.enabled:
         skeleton = motion.skeleton

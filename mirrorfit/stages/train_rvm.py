@@ -167,7 +167,7 @@ def run(
     t0 = time.perf_counter()
     progress(0, None, "training the RVM")
     scale = output_scale(config, targets.shape[1])
-    regressor = make_regressor(config).fit(descriptors, targets, scale)
+    regressor = make_regressor(config).fit(descriptors, targets, scale, descriptor.part_sizes)
     seconds["regressor"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
