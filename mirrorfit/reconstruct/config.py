@@ -37,7 +37,7 @@ class RigidConfig:
 class TemporalConfig:
     """The temporal prior: regressed pose vectors smoothed over neighbouring frames."""
 
-    smooth_s: float = 0.1  # Gaussian sigma in seconds over the valid frames; 0: none
+    smooth_s: float = 0.12  # Gaussian sigma in seconds over the valid frames; 0: none
     root: bool = True  # the root's image position and depth are smoothed too
 
     def validate(self) -> None:

@@ -65,7 +65,8 @@ class RegressorConfig:
     n_basis: int = 1000  # S: candidate basis functions (paper: 512, 768, 1024, 1500)
     kernel: str = "gaussian"  # gaussian exp(-d^2 / (2 w^2)) | linear (the distance d)
     width: float = 0.0  # kernel width w; 0: width_scale x the median basis distance
-    width_scale: float = 1.0
+    width_scale: float = 0.7  # validation (train split, styles old+sad held out, S = 1500,
+    # part_scale median): fc+hog 6.44 deg / 59.5 mm at 0.7 against 6.58 / 62.8 at 1.0
     bias: bool = True  # a constant basis function besides the kernels
     max_iter: int = 5000  # sparse Bayesian updates at most
     tol: float = 1e-7  # stop below this log-likelihood gain per output and frame
