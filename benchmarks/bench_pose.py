@@ -202,6 +202,9 @@ class Row:
     per_clip: dict = field(default_factory=dict)
 
 
+TRAIN_CONFIG: Path | None = None  # --train-config: a train-rvm TOML under the rows' overrides
+
+
 def train_model(log: Log, train: list[Clip], skin: list[Clip], out: Path, basis, descriptor):
     """train-rvm's stage in-process: the train clips' triples, plus a few short clips that
     also carry a video and synth's skin/ masks for the skin classifier (the command line
@@ -218,10 +221,11 @@ def train_model(log: Log, train: list[Clip], skin: list[Clip], out: Path, basis,
     log(
         f"$ mirrorfit train-rvm {triples} ... ({len(train)} train triples, then {len(skin)} "
         f"skin triples with --video/--skin-masks) --descriptor {descriptor} --basis {basis} "
-        f"--out {out}   # in-process: mirrorfit.stages.train_rvm.run"
+        + (f"--config {TRAIN_CONFIG} " if TRAIN_CONFIG else "")
+        + f"--out {out}   # in-process: mirrorfit.stages.train_rvm.run"
     )
     overrides = {"descriptor": {"kind": descriptor}, "regressor": {"n_basis": basis}}
-    config = load_config(TrainRVMConfig, None, overrides, "train_rvm")
+    config = load_config(TrainRVMConfig, TRAIN_CONFIG, overrides, "train_rvm")
     result = stage.run(clips, out, config)
     log(
         f"  {result.n_trained} training frames, {result.n_relevant} of {result.n_basis} basis "
@@ -524,6 +528,9 @@ def main(argv=None) -> int:
     parser.add_argument("--hd-clips", type=int, default=2, help="report clips at 1440x1080")
     parser.add_argument("--hd-frames", default="0:150", help="frames of each 1440x1080 clip")
     parser.add_argument("--no-blazepose", action="store_true")
+    parser.add_argument(
+        "--train-config", type=Path, default=None, help="train-rvm TOML for every trained row"
+    )
     parser.add_argument("--no-train-row", action="store_true")
     parser.add_argument("--no-train", action="store_true", help="skip rows without a model")
     parser.add_argument(
@@ -539,6 +546,8 @@ def main(argv=None) -> int:
     )
     args = parser.parse_args(argv)
     set_features_name(args.features_name)
+    global TRAIN_CONFIG
+    TRAIN_CONFIG = args.train_config
 
     log = Log(args.out / "commands.log")
     log(f"# bench_pose {' '.join(sys.argv[1:])}")

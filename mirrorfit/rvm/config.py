@@ -32,7 +32,7 @@ class DescriptorConfig:
     fc_place: float = 0.3  # weight of each marker's place in the box ((x, y) - box corner) /
     # box height, appended to its FC histogram before quantising; 0: a bag of words (older)
     hog_place: float = 0.4  # the same for each HOG block's centre (hog_mode block)
-    fc_class: float = 0.0  # weight of the marker's own colour (one-hot) appended to its FC
+    fc_class: float = 0.3  # weight of the marker's own colour (one-hot) appended to its FC
     # histogram before quantising (the histogram holds only its neighbours' colours); 0: none
     norm: str = "l2"  # codebook votes: l2 (divided by their length) | hellinger (sqrt shares)
     codebook_rows: int = 60000  # histograms at most (drawn at random) per codebook's k-means
