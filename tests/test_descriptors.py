@@ -202,3 +202,22 @@ def test_a_model_saved_before_spatial_words_loads_as_a_bag_of_words():
     arrays["params"] = np.array(json.dumps(params))
     old = FrameDescriptor.from_arrays(arrays)
     np.testing.assert_array_equal(old.transform(features), bag.transform(features))
+
+
+def test_fc_class_tells_markers_with_the_same_neighbours_but_own_colours_apart():
+    # Two clusters farther apart than R: a class-0 and a class-1 centre, each ringed by the
+    # same four class-2 markers, so the two centres' neighbour histograms are the same.
+    ring = np.array([[0, 0], [25, 0], [-25, 0], [0, 25], [0, -25]], np.float64)
+    xy = np.concatenate([ring + [150, 100], ring + [150, 300]])
+    classes = [0, 2, 2, 2, 2, 1, 2, 2, 2, 2]
+    features = FeatureSet.from_frames(
+        [frame(xy, classes, [100.0, 50.0, 150.0, 350.0])], (640, 480), 25.0
+    )
+    frames = np.array([0])
+    plain, _ = FrameDescriptor(fc_place=0.0, fc_class=0.0)._fc_rows(features, frames)
+    np.testing.assert_array_equal(plain[0], plain[5])
+    coloured, _ = FrameDescriptor(fc_place=0.0, fc_class=0.3)._fc_rows(features, frames)
+    assert coloured.shape[1] == FC_BINS + 3
+    np.testing.assert_allclose(coloured[0, -3:], [0.3, 0, 0])
+    np.testing.assert_allclose(coloured[5, -3:], [0, 0.3, 0])
+    np.testing.assert_array_equal(coloured[:, :FC_BINS], plain)

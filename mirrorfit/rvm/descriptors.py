@@ -17,6 +17,11 @@
   6.51 (fc_place 0.3; 0.15 and 0.6: 6.52) and 6.57 (fc_place 0.3, hog_place 0.4); HOG
   alone 7.16 (bag), 7.06 / 7.07 / 7.03 (hog_place 0.2 / 0.4 / 1.0); with width_scale 0.7,
   fc+hog 6.45 (fc_place 0.3) and 6.40 (and hog_place 0.4). Silhouette: 6.72.
+- Own colour (fc_class > 0): the FC histogram counts only the neighbours' colours, so a
+  cyan and a red marker with the same neighbours made the same word; the marker's own class,
+  one-hot times fc_class, is appended too. Measured (train split, styles old+sad held out,
+  S = 1500, width_scale 0.7, part_scale none): fc+hog 6.34 deg / 61.3 mm at fc_class 0.3
+  against 6.54 / 61.3 without.
 - Box: the silhouette's centre relative to the frame and its width and height relative
   to the frame height (4 values).
 - Silhouette: shape contexts of the contour samples, quantised into n_sil centres.
@@ -129,7 +134,9 @@ class FrameDescriptor:
     context's radius, as a fraction of the silhouette box's height; fc_inner: the innermost
     log-radius bin edge as a fraction of R (nearer neighbours count in the first bin);
     sc_inner, sc_outer: the shape context's radial range in mean point distances;
-    hog_mode: "frame" or "block" (see the module doc); box_weight: scale of the 4 box values
+    hog_mode: "frame" or "block" (see the module doc); fc_place, hog_place, fc_class: the
+    weights of each marker's place, each HOG block's place and each marker's own colour
+    appended to their histograms (see the module doc); box_weight: scale of the 4 box values
     against the unit-length histogram parts; codebook_rows: histograms (markers, blocks,
     contour points; or frames for hog_mode "frame") at most that a codebook is learnt from,
     drawn at random; codebook_frames: frames at most they are drawn from (bounds the memory
@@ -156,7 +163,7 @@ class FrameDescriptor:
         box_weight: float = 1.0,
         fc_place: float = 0.3,
         hog_place: float = 0.4,
-        fc_class: float = 0.0,
+        fc_class: float = 0.3,
         norm: str = "l2",
         codebook_rows: int = 60_000,
         codebook_frames: int = 10_000,
