@@ -217,7 +217,8 @@ def main() -> None:
             for item in val_items:
                 u = _usable(item.features)
                 rows = slice(start, start + int(u.sum()))
-                out[rows] = smooth_vectors(pred[rows], np.flatnonzero(u) * 0.04, float(sigma))
+                times = np.flatnonzero(u) * 0.04 * args.val_step  # kept frames, 25 fps
+                out[rows] = smooth_vectors(pred[rows], times, float(sigma))
                 start = rows.stop
             out = renormalised(out)
             smoothed += (
