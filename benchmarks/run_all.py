@@ -44,6 +44,7 @@ BENCHES = (
 )
 NEEDS_MOCAP = {"segment", "pose", "composite", "calibrate_pose"}
 POSE_MODEL = "models/rvm_fc+hog_512.npz"
+QUICK_POSE_SIZE = (320, 240)  # bench_pose's --size below
 
 
 def time_command(log: Path, command: list[str]) -> int:
@@ -85,7 +86,8 @@ def commands(work: Path) -> dict[str, list[list[str]]]:
         ],
         "pose": [
             [PY, bench / "bench_pose.py", "--cache", work / "pose" / "cache", "--out",
-             work / "pose", "--size", "320x240", "--max-train-clips", "12",
+             work / "pose", "--size", "x".join(map(str, QUICK_POSE_SIZE)),
+             "--max-train-clips", "12",
              "--max-report-clips", "4", "--rows", "512:fc+hog,512:silhouette",
              "--no-blazepose", "--hd-clips", "0", "--seed1-clips", "1", "--skin-clips", "2"],
         ],
@@ -118,6 +120,14 @@ def run_bench(name: str, work: Path) -> dict:
         return entry
     if name == "calibrate_pose" and not (work / "pose" / POSE_MODEL).exists():
         entry["skipped"] = "needs the pose benchmark's model (run pose first)"
+        return entry
+    if name == "calibrate_pose" and QUICK_POSE_SIZE < (720, 540):
+        # Through a 320x240 camera the 9x6 board of 0.1 m squares is found in one frame only
+        # (calibrate needs 5 views); the full run uses the 720x540 pose clips.
+        entry["skipped"] = (
+            "the quick pose clips are too small to see the board; full run:"
+            " bench_calibrate_pose.py --rvm MODEL --out DIR CLIP... on 720x540 clips"
+        )
         return entry
     log = work / f"{name}.log"
     with log.open("w") as out:
