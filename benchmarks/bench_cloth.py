@@ -1,30 +1,36 @@
 """Cloth benchmark: speed and drape quality over motion clips.
 
     .venv/bin/python benchmarks/bench_cloth.py                  # walk, run, kick, dance; T-shirt
-    .venv/bin/python benchmarks/bench_cloth.py --garment dress
+    .venv/bin/python benchmarks/bench_cloth.py --garment dress --split report
     .venv/bin/python benchmarks/bench_cloth.py --set robustness # every run/kick/punch/dance clip
     .venv/bin/python benchmarks/bench_cloth.py --clips PATH.bvh ... --json out.json
+    .venv/bin/python benchmarks/bench_cloth.py --compare '{"body_collider": false}'
 
 Per clip: simulated frames per second (substeps included; the first frame, where Taichi
-compiles, is timed apart), substeps, vertices, the largest edge strain and the share of frames
-whose largest strain is within 10 %, penetration counts (vertices more than 5 mm inside the
-collision body: the capsules after soft contact, as the solver sees them; `--rigid` adds the
-same count against rigid capsules, which overlap where limbs press together), the farthest
-vertex from the capsules and NaN/Inf. Without
-../shared/mocap/bandai-namco-1 the built-in walk, wave and babble motions stand in.
+compiles, is timed apart), substeps, vertices, the largest edge strain |l / l_rest - 1| and
+the share of frames whose largest strain is within 10 %, penetration (the worst frame's share of
+garment vertices more than 5 mm inside the skinned body mesh, the one `simulate --export-body`
+writes and synth renders, by exact signed distance; the frames with any, the deepest), the
+farthest vertex from that mesh and NaN/Inf. `--split train|report` takes the clips of
+../shared/mocap/splits.toml; `--compare JSON` simulates each clip a second time with those
+solver overrides (e.g. the capsules-only solver) in the same process and prints the speed
+ratio. Without ../shared/mocap/bandai-namco-1 the built-in walk, wave and babble motions stand
+in.
 """
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 MOCAP = ROOT.parent / "shared" / "mocap" / "bandai-namco-1"
+SPLITS = ROOT.parent / "shared" / "mocap" / "splits.toml"
 SETS = {
     "default": ("walk_normal_001", "run_normal_001", "kick_normal_001", "dance-short_normal_001"),
     "robustness": ("run_", "kick_", "punch_", "dance"),
@@ -47,6 +53,13 @@ def motions(args):
         for path in args.clips:
             yield Path(path).stem, read_bvh(path)
         return
+    if args.split:
+        import tomllib
+
+        names = tomllib.loads(SPLITS.read_text())[args.split]
+        for name in names:
+            yield Path(name).stem.replace("dataset-1_", ""), read_bvh(MOCAP / name)
+        return
     if MOCAP.is_dir() and any(MOCAP.glob("*.bvh")):
         for path in clip_paths(args.set, MOCAP):
             yield path.stem.replace("dataset-1_", ""), read_bvh(path)
@@ -64,6 +77,11 @@ def main(argv=None) -> int:
     parser.add_argument("--garment", default="tshirt", help="tshirt, dress or a TOML file")
     parser.add_argument("--set", choices=sorted(SETS), default="default")
     parser.add_argument("--clips", nargs="*", help="BVH files instead of a set")
+    parser.add_argument("--split", choices=("train", "report"), help="the clips of splits.toml")
+    parser.add_argument("--match", default="", help="only clips whose name contains this")
+    parser.add_argument(
+        "--compare", default="", help="solver overrides (JSON) of a second run per clip: speed"
+    )
     parser.add_argument("--substeps", type=int, default=None, help="default: the stage's")
     parser.add_argument("--frames", type=int, default=0, help="at most this many frames a clip")
     parser.add_argument("--fps", type=float, default=0.0, help="resample clips (0: keep)")
@@ -73,18 +91,17 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--solver", default="{}", help="solver overrides as JSON, e.g. '{\"strain_limit\": 0.05}'"
     )
-    parser.add_argument(
-        "--rigid", action="store_true", help="also count penetration of rigid capsules (pen%%rig)"
-    )
     args = parser.parse_args(argv)
 
     from mirrorfit.cloth.backend import init_taichi
     from mirrorfit.cloth.drape import drape
     from mirrorfit.cloth.garments import GarmentConfig, load_garment
-    from mirrorfit.cloth.metrics import drape_stats
+    from mirrorfit.cloth.metrics import drape_stats, skinned_body
     from mirrorfit.config import from_dict
     from mirrorfit.skeleton.resample import resample
     from mirrorfit.stages.simulate import SimulateConfig
+
+    rows = []
 
     defaults = SimulateConfig()
     substeps = args.substeps or defaults.substeps
@@ -95,58 +112,73 @@ def main(argv=None) -> int:
     overrides = json.loads(args.solver)
     if overrides:
         garment = from_dict(GarmentConfig, {"solver": overrides}, "--solver", garment)
-    rows = []
+    other = None
+    if args.compare:
+        other = from_dict(GarmentConfig, {"solver": json.loads(args.compare)}, "--compare", garment)
     header = (
-        f"{'clip':34s} {'frames':>6s} {'fps':>6s} {'compile':>7s} {'V':>5s} {'R':>6s} "
-        f"{'maxstr':>6s} {'ok10%':>6s} {'pen%max':>7s} {'penfr':>5s} {'depth':>6s} {'far':>5s} nan"
-        + (" pen%rig" if args.rigid else "")
+        f"{'clip':30s} {'frames':>6s} {'fps':>6s} {'compile':>7s} {'V':>5s} {'R':>6s} "
+        f"{'maxstr':>6s} {'ok10%':>6s} {'pen%max':>7s} {'pen%med':>7s} {'penfr':>5s} "
+        f"{'depth':>6s} {'far':>5s} nan" + (" fps-cmp ratio" if other is not None else "")
     )
     print(f"garment {args.garment}, {substeps} substeps, arch {arch} (init {init_s:.2f} s)")
     print(header)
+    options = {"substeps": substeps}
     for name, motion in motions(args):
+        if args.match and args.match not in name:
+            continue
         if args.fps:
             motion = resample(motion, args.fps)
         if args.frames:
             motion = motion.slice(0, args.frames)
-        d = drape(motion, garment, **{**defaults.drape_options(motion.fps), "substeps": substeps})
+        opts = {**defaults.drape_options(motion.fps), **options}
+        d = drape(motion, garment, **opts)
         g = d.garment
         render = g.mesh.render
         positions = render.positions(d.proxy_positions.astype(float))
-
-        pose = (d.frame_world_pos * g.unit_m, d.frame_world_rot)
         rest = render.positions(g.mesh.rest)
-        stats = drape_stats(positions, render.faces, rest, g.capsules, *pose)
-        rigid = None
-        if args.rigid:
-            stiff = dataclasses.replace(g.capsules, contact_yield=0.0)
-            rigid = drape_stats(positions, render.faces, rest, stiff, *pose)
+        body = skinned_body(d.body, d.frame_world_pos, d.frame_world_rot, g.unit_m)
+        t_stats = time.perf_counter()
+        stats = drape_stats(positions, render.faces, rest, body, d.body.faces)
+        stats_s = time.perf_counter() - t_stats
         t = d.timing
+        cmp_fps = None
+        if other is not None:  # same clip, same process, the other solver
+            cmp_fps = drape(motion, other, body=d.body, **opts).timing.frames_per_second
         row = {
             "clip": name,
-            "frames": stats.frames,
             "frames_per_second": t.frames_per_second,
+            "compare_frames_per_second": cmp_fps,
             "compile_s": t.first_frame_s,
             "setup_s": t.setup_s,
+            "stats_s": stats_s,
             "substeps": t.substeps,
             "vertices": t.vertices,
             "render_vertices": t.render_vertices,
             "guard_events": d.guard_events,
             **stats.as_dict(),
         }
-        if rigid is not None:
-            row["rigid_worst_penetrating_fraction"] = rigid.worst_penetrating_fraction
         rows.append(row)
         print(
-            f"{name:34s} {stats.frames:6d} {t.frames_per_second:6.1f} {t.first_frame_s:7.2f} "
+            f"{name:30s} {stats.frames:6d} {t.frames_per_second:6.1f} {t.first_frame_s:7.2f} "
             f"{t.vertices:5d} {t.render_vertices:6d} {stats.max_strain:6.3f} "
             f"{stats.frames_strain_ok:6.3f} {100 * stats.worst_penetrating_fraction:7.3f} "
+            f"{100 * stats.median_penetrating_fraction:7.3f} "
             f"{stats.frames_with_penetration:5d} {1000 * stats.max_depth_m:5.1f}m "
             f"{100 * stats.max_distance_m:4.1f}c {'no' if stats.finite else 'YES'}"
-            + (f" {100 * rigid.worst_penetrating_fraction:7.3f}" if rigid is not None else ""),
+            + (
+                f" {cmp_fps:7.1f} {t.frames_per_second / cmp_fps:5.2f}"
+                if cmp_fps is not None
+                else ""
+            ),
             flush=True,
         )
     if rows:
         total_frames = sum(r["frames"] for r in rows)
+        ratios = [
+            r["frames_per_second"] / r["compare_frames_per_second"]
+            for r in rows
+            if r["compare_frames_per_second"]
+        ]
         worst = {
             "strain": max(r["max_strain"] for r in rows),
             "ok": min(r["frames_strain_ok"] for r in rows),
@@ -162,6 +194,7 @@ def main(argv=None) -> int:
             f"{clips_ok} clips at >= 0.99; "
             f"penetrating {worst['pen']:.3f}% (worst frame), farthest {worst['far']:.1f} cm, "
             f"finite {all(r['finite'] for r in rows)}, slowest {worst['fps']:.1f} frames/s"
+            + (f"; speed ratio to --compare {np.median(ratios):.3f} (median)" if ratios else "")
         )
     if args.json:
         args.json.write_text(
