@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mirrorfit.body import BodyModel, build_body
+from mirrorfit.cloth.body_field import bake_body_field
 from mirrorfit.cloth.garments import Garment, GarmentConfig, build_garment, check_skeleton
 from mirrorfit.cloth.track import KeyPoses, key_world_poses, schedule, slerp, world_poses
 from mirrorfit.cloth.xpbd import XPBDSolver
@@ -88,6 +89,9 @@ def drape(
         garment_config.solver,
         max_substeps=substeps,
         damping_joint=hips,
+        body_field=bake_body_field(body, garment.unit_m, garment_config.solver.body_grid)
+        if garment_config.solver.body_collider
+        else None,
     )
     solver.set_state(_start_state(garment, body, keys, skeleton, hips))
     setup_s = time.perf_counter() - t0

@@ -46,15 +46,21 @@ def winding_numbers(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray)
     cx = lo[t_of, 0] + k % span[t_of, 0]
     cy = lo[t_of, 1] + k // span[t_of, 0]
     cell_id = cx * n_y + cy
-    order = np.argsort(cell_id, kind="stable")
+    # Within a cell by the triangle's top: a ray only meets those reaching above its start.
+    z_lo = min(float(vertices[:, 2].min()), float(points[:, 2].min(initial=0.0))) - 1.0
+    z_span = max(float(vertices[:, 2].max()) - z_lo, 1e-9) * 1.01
+    top = (tri[:, :, 2].max(axis=1)[t_of] - z_lo) / z_span  # in (0, 1)
+    key = cell_id + top
+    order = np.argsort(key)
     cell_tris = t_of[order]
-    cell_start = np.searchsorted(cell_id[order], np.arange(n_x * n_y + 1))
+    key = key[order]
+    cell_start = np.searchsorted(key, np.arange(n_x * n_y + 1))
     # The points' cells (outside the grid: no triangle above or below).
     pc = np.floor((points[:, :2] - origin) / cell).astype(np.int64)
     on_grid = (pc[:, 0] >= 0) & (pc[:, 0] < n_x) & (pc[:, 1] >= 0) & (pc[:, 1] < n_y)
     pid = np.where(on_grid, pc[:, 0] * n_y + pc[:, 1], 0)
-    start = cell_start[pid]
-    count = np.where(on_grid, cell_start[pid + 1] - start, 0)
+    start = np.searchsorted(key, pid + np.clip((points[:, 2] - z_lo) / z_span, 0.0, 1.0))
+    count = np.where(on_grid, np.maximum(cell_start[pid + 1] - start, 0), 0)
     row, idx = _csr_expand(start, count)
     # Per triangle, the three edge functions and the plane's height as linear functions of
     # (x, y): one gather of 12 numbers per (point, triangle) pair.

@@ -22,6 +22,9 @@ class SolverParams:
     contact_yield: float = 0.75
     max_speed: float = 12.0  # m/s velocity clamp
     strain_limit: float = 0.06  # after collisions, no edge stretches beyond this (0 = off)
+    # The same limit on compression (0 = off): edges shorter than rest * (1 - this) are
+    # lengthened, so the cloth folds (bends) rather than crumples.
+    compression_limit: float = 0.06
     strain_limit_passes: int = 8  # sweeps of that limit per substep (at most: see xpbd)
     strain_limit_relaxation: float = 1.8  # over-relaxation of those sweeps (1 = plain)
     # In those sweeps a vertex the collisions just placed moves this much as easily as a free
@@ -33,6 +36,13 @@ class SolverParams:
     # strain_limit_passes plain sweeps): a few vertices may dip into the body rather than an
     # edge tear where a thin limb slips between two vertices. 0 = off; else >= strain_limit.
     strain_guard: float = 0.08
+    # Collide with the body's own skinned mesh (mirrorfit.cloth.body_field) as well as with
+    # the capsules, which are inscribed in it: the cloth keeps body_margin off the mesh, and
+    # the pass after the strain limit gives up body_tolerance of that.
+    body_collider: bool = True
+    body_margin: float = 0.004  # m
+    body_tolerance: float = 0.004  # m
+    body_grid: float = 0.01  # m between the nodes of the body's signed-distance grid
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
     collision_passes: int = 2  # push-out passes (overlapping capsules need more than one)
 
@@ -50,13 +60,23 @@ class SolverParams:
             "friction",
             "margin",
             "recollide_tolerance",
+            "body_margin",
+            "body_tolerance",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.{name} must not be negative, got {getattr(self, name)}")
+        if not 0.002 <= self.body_grid <= 0.05:
+            raise ConfigError(
+                f"solver.body_grid must be within 0.002..0.05 m, got {self.body_grid}"
+            )
         if self.max_speed <= 0:
             raise ConfigError(f"solver.max_speed must be positive, got {self.max_speed}")
         if not 0 <= self.strain_limit < 1 or self.strain_limit_passes < 0:
             raise ConfigError("solver.strain_limit must be in 0..1 and its passes not negative")
+        if not 0 <= self.compression_limit < 1:
+            raise ConfigError(
+                f"solver.compression_limit must be in 0..1, got {self.compression_limit}"
+            )
         if not 0 <= self.contact_yield < 1:
             raise ConfigError(
                 f"solver.contact_yield must be in 0..1 (exclusive), got {self.contact_yield}"

@@ -74,20 +74,21 @@ class ReferenceSolver:
             placed = self._collide(x_prev, a, b, a_prev, b_prev)
             if p.strain_limit > 0:
                 limit_w = m.inv_mass * np.where(placed, p.strain_limit_contact_weight, 1.0)
+                squeeze = p.compression_limit if p.compression_limit > 0 else 1.0  # 0: off
+                shortest = m.stretch_rest * (1.0 - squeeze)
                 for _ in range(p.strain_limit_passes):
-                    self._sweep(
-                        m.stretch, m.stretch_rest * (1.0 + p.strain_limit), m.stretch_colours,
-                        np.zeros(len(m.stretch)), 0.0, unilateral=True,
-                        relax=p.strain_limit_relaxation, weights=limit_w,
+                    self._clamp(
+                        shortest, m.stretch_rest * (1.0 + p.strain_limit),
+                        p.strain_limit_relaxation, limit_w,
                     )  # fmt: skip
                 if p.recollide:
                     self._collide(
                         x_prev, a, b, a_prev, b_prev, friction=0.0, margin=p.recollide_margin
                     )
                     for _ in range(p.strain_limit_passes if p.strain_guard > 0 else 0):
-                        self._sweep(
-                            m.stretch, m.stretch_rest * (1.0 + p.strain_guard), m.stretch_colours,
-                            np.zeros(len(m.stretch)), 0.0, unilateral=True,
+                        self._clamp(
+                            np.zeros(len(m.stretch)),
+                            m.stretch_rest * (1.0 + p.strain_guard), 1.0, m.inv_mass,
                         )  # fmt: skip
             finite = np.all(np.isfinite(self.x) & (np.abs(self.x) <= 1e4), axis=1)
             prev_ok = np.all(np.isfinite(x_prev) & (np.abs(x_prev) <= 1e4), axis=1)
@@ -115,6 +116,20 @@ class ReferenceSolver:
                 ok, (rest[lo:hi] - length - alpha * lam[lo:hi]) / (w[i] + w[j] + alpha), 0.0
             )
             lam[lo:hi] += dl
+            n = d / np.maximum(length, 1e-9)[:, None]
+            self.x[i] += (w[i] * dl)[:, None] * n
+            self.x[j] -= (w[j] * dl)[:, None] * n
+
+    def _clamp(self, shortest, longest, relax, w) -> None:
+        """Edges back within shortest..longest (a strain limit both ways), colour by colour."""
+        m = self.mesh
+        for lo, hi in zip(m.stretch_colours[:-1], m.stretch_colours[1:], strict=False):
+            i, j = m.stretch[lo:hi, 0], m.stretch[lo:hi, 1]
+            d = self.x[i] - self.x[j]
+            length = np.linalg.norm(d, axis=1)
+            target = np.clip(length, shortest[lo:hi], longest[lo:hi])
+            ok = (w[i] + w[j] > 0) & (length > 1e-9) & (target != length)
+            dl = relax * np.where(ok, (target - length) / np.maximum(w[i] + w[j], 1e-30), 0.0)
             n = d / np.maximum(length, 1e-9)[:, None]
             self.x[i] += (w[i] * dl)[:, None] * n
             self.x[j] -= (w[j] * dl)[:, None] * n

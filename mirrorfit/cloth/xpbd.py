@@ -18,6 +18,7 @@ import math
 import numpy as np
 import taichi as ti
 
+from mirrorfit.cloth.body_field import BodyField
 from mirrorfit.cloth.capsules import Capsules
 from mirrorfit.cloth.mesh import GarmentMesh
 from mirrorfit.cloth.params import SolverParams
@@ -25,6 +26,7 @@ from mirrorfit.cloth.params import SolverParams
 MAX_CANDIDATES = 8  # capsules tested per vertex and substep (the nearest, gathered per frame)
 GATHER_SAMPLES = 4  # the frame's capsule paths are sampled at this many intervals for the gather
 _MAX_COORD = 1e4  # metres: beyond this a vertex is treated like a NaN
+_CHART_ITERATIONS = 2  # fixed-point steps of the inverse skinning that finds a vertex's weights
 
 
 def _is_cpu() -> bool:
@@ -59,6 +61,7 @@ class XPBDSolver:
         max_substeps: int = 32,
         serial: bool | None = None,
         damping_joint: int | None = None,
+        body_field: BodyField | None = None,
     ):
         params.validate()
         self.params = params
@@ -92,6 +95,8 @@ class XPBDSolver:
         self.stretch_rest, self.stretch_lambda = scalar(self.n_stretch), scalar(self.n_stretch)
         self.stretch_max = scalar(self.n_stretch)  # strain limit: rest * (1 + limit)
         self.stretch_guard = scalar(self.n_stretch)  # and the guard after it: rest * (1 + guard)
+        # The same limit on compression: rest * (1 - limit); the guard's is 0 (none).
+        self.stretch_min, self.stretch_guard_min = scalar(self.n_stretch), scalar(self.n_stretch)
         self.bend_pair = ti.Vector.field(2, ti.i32, max(self.n_bend, 1))
         self.bend_rest, self.bend_lambda = scalar(self.n_bend), scalar(self.n_bend)
         self.n_limit = len(mesh.limit)
@@ -140,6 +145,7 @@ class XPBDSolver:
         # pose[s, j]: joint j at substep boundary s of the current frame, [R | p] as 3x4.
         self.pose = ti.Matrix.field(3, 4, ti.f32, (max_substeps + 1, max(n_joints, 1)))
         self.guard_events = ti.field(ti.i32, ())
+        self._init_body(body_field if params.body_collider else None)
 
         def put(field, array, dtype=np.float32):
             array = np.asarray(array, dtype)
@@ -155,6 +161,9 @@ class XPBDSolver:
         put(self.stretch_rest, mesh.stretch_rest)
         put(self.stretch_max, mesh.stretch_rest * (1.0 + params.strain_limit))
         put(self.stretch_guard, mesh.stretch_rest * (1.0 + params.strain_guard))
+        squeeze = params.compression_limit if params.compression_limit > 0 else 1.0  # 0: off
+        put(self.stretch_min, mesh.stretch_rest * (1.0 - squeeze))
+        # (the guard keeps edges from tearing: it leaves compression alone)
         put(self.bend_pair, mesh.bend, np.int32)
         put(self.bend_rest, mesh.bend_rest)
         put(self.limit_pair, mesh.limit, np.int32)
@@ -210,6 +219,8 @@ class XPBDSolver:
         self._pose_buffer[: steps + 1, : self.n_joints, :, 3] = world_pos
         self.pose.from_numpy(self._pose_buffer)
         self._pose_substeps = steps
+        if self.has_body:
+            self._upload_influences(world_pos[[0, steps]], world_rot[[0, steps]])
 
     def simulate(self, dt: float, substeps: int, damping: float | None = None) -> np.ndarray:
         """Advance one frame of `dt` seconds in `substeps` steps; return positions (V, 3) float32.
@@ -222,6 +233,8 @@ class XPBDSolver:
         p = self.params
         h = dt / substeps
         self._gather_candidates(substeps, dt, p.margin)
+        if self.has_body:
+            self._chart(substeps, dt, p.body_margin)
         decay = math.exp(-(p.damping if damping is None else damping) * h)
         stretch_alpha = p.stretch_compliance / (h * h)
         bend_alpha = p.bend_compliance / (h * h)
@@ -235,11 +248,13 @@ class XPBDSolver:
                 int(limit_on), p.strain_limit_passes, p.strain_limit_relaxation,
                 p.strain_limit_contact_weight, int(limit_on and p.recollide),
                 p.recollide_margin, int(limit_on and p.recollide and p.strain_guard > 0),
-                p.max_speed,
+                p.max_speed, p.body_margin, p.body_margin - p.body_tolerance,
             )  # fmt: skip
             return self.positions()
         for s in range(1, substeps + 1):
             self._place_colliders(s)
+            if self.has_body:
+                self._place_body(s, substeps)
             self._predict(s, h, gx, gy, gz, decay)
             for it in range(p.iterations):
                 first = 1 if it == 0 else 0
@@ -261,23 +276,24 @@ class XPBDSolver:
                 p.margin, p.friction, p.collision_passes, p.pinch_depth,
                 p.strain_limit_contact_weight, True,
             )  # fmt: skip
+            if self.has_body:
+                self._body_collide(p.body_margin, p.friction)
             if p.strain_limit > 0:
                 for _ in range(p.strain_limit_passes):
-                    self._sweep(
-                        self.stretch_pair, self.stretch_max, self.stretch_lambda,
-                        self.stretch_colours, 0.0, 1, self.limit_w, True,
-                        p.strain_limit_relaxation,
-                    )  # fmt: skip
+                    self._clamp_sweep(
+                        self.stretch_min, self.stretch_max, self.limit_w, p.strain_limit_relaxation
+                    )
                 if p.recollide:  # the limit may not undo contacts (beyond the tolerance)
                     self._collide(
                         p.recollide_margin, 0.0, p.collision_passes, p.pinch_depth, 1.0, False
                     )
+                    if self.has_body:
+                        self._body_collide(p.body_margin - p.body_tolerance, 0.0)
                     if p.strain_guard > 0:  # nor tear an edge doing so
                         for _ in range(p.strain_limit_passes):
-                            self._sweep(
-                                self.stretch_pair, self.stretch_guard, self.stretch_lambda,
-                                self.stretch_colours, 0.0, 1, self.inv_mass, True,
-                            )  # fmt: skip
+                            self._clamp_sweep(
+                                self.stretch_guard_min, self.stretch_guard, self.inv_mass, 1.0
+                            )
             self._finish(h, p.max_speed)
         return self.positions()
 
@@ -295,6 +311,11 @@ class XPBDSolver:
     ) -> None:
         for lo, hi in zip(colours[:-1], colours[1:], strict=False):
             self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, weights, unilateral, relax)
+
+    def _clamp_sweep(self, shortest, longest, weights, relax: float) -> None:
+        colours = self.stretch_colours
+        for lo, hi in zip(colours[:-1], colours[1:], strict=False):
+            self._clamp_edges(lo, hi, shortest, longest, weights, relax)
 
     @property
     def guard_count(self) -> int:
@@ -452,12 +473,16 @@ class XPBDSolver:
         recollide_margin: ti.f32,
         guard_on: ti.i32,
         max_speed: ti.f32,
+        body_margin: ti.f32,
+        body_recollide_margin: ti.f32,
     ):
         # The same steps in the same order as the per-step kernels, on one thread: the loops
         # are too small to gain from threads, and one launch a frame saves ~14 a substep.
         ti.loop_config(serialize=True)
         for s in range(1, substeps + 1):
             self._place_colliders_f(s)
+            if ti.static(self.has_body):
+                self._place_body_f(s, substeps)
             self._predict_f(s, h, gx, gy, gz, decay)
             for it in range(iterations):
                 first = 0
@@ -478,35 +503,75 @@ class XPBDSolver:
                 self._solve_attachments_f(attach_alpha, first)
                 self._solve_tethers_f()
             self._collide_f(margin, friction, passes, pinch_depth, contact_weight, True)
+            if ti.static(self.has_body):
+                self._body_collide_f(body_margin, friction)
             if limit_on:
                 within = self._limit_edges_f(
-                    self.stretch_max, self.limit_w, limit_relax, limit_passes
+                    self.stretch_min, self.stretch_max, self.limit_w, limit_relax, limit_passes
                 )
                 recollided = 1
                 if recollide:
                     recollided = self._collide_f(
                         recollide_margin, 0.0, passes, pinch_depth, 1.0, False, True
                     )
+                    if ti.static(self.has_body):
+                        recollided += self._body_collide_f(body_recollide_margin, 0.0)
                 # Every edge within the limit and none moved since: none beyond the guard.
                 if guard_on and (within == 0 or recollided > 0):  # nor tear an edge doing so
-                    self._limit_edges_f(self.stretch_guard, self.inv_mass, 1.0, limit_passes)
+                    self._limit_edges_f(
+                        self.stretch_guard_min, self.stretch_guard, self.inv_mass, 1.0, limit_passes
+                    )
             self._finish_f(h, max_speed)
 
     @ti.func
-    def _limit_edges_f(self, max_length: ti.template(), weights: ti.template(), relax, passes):
-        # Up to `passes` sweeps shortening edges beyond max_length; 1 if one found none.
+    def _limit_edges_f(
+        self, min_length: ti.template(), max_length: ti.template(), weights: ti.template(), relax,
+        passes,
+    ):  # fmt: skip
+        # Up to `passes` sweeps bringing edges back within min_length..max_length; 1 if one
+        # found none outside.
         within = 0
         for _ in range(passes):
             # A pass that finds every edge within the limit changes nothing, nor would the
             # passes after it: stop there.
-            stretched = self._solve_distance_f(
-                self.stretch_pair, max_length, self.stretch_lambda,
-                0, self.n_stretch, 0.0, 1, weights, True, relax, True,
-            )  # fmt: skip
-            if stretched == 0:
+            outside = self._clamp_edges_f(0, self.n_stretch, min_length, max_length, weights, relax)
+            if outside == 0:
                 within = 1
                 break
         return within
+
+    @ti.kernel
+    def _clamp_edges(
+        self, lo: ti.i32, hi: ti.i32, shortest: ti.template(), longest: ti.template(),
+        weights: ti.template(), relax: ti.f32,
+    ):  # fmt: skip
+        self._clamp_edges_f(lo, hi, shortest, longest, weights, relax)
+
+    @ti.func
+    def _clamp_edges_f(
+        self, lo, hi, shortest: ti.template(), longest: ti.template(), weights: ti.template(), relax
+    ):
+        # Edges longer than `longest` or shorter than `shortest` projected onto that length
+        # (a strain limit both ways: cloth that may not shorten folds instead of crumpling).
+        outside = 0
+        for c in range(lo, hi):
+            i, j = self.stretch_pair[c][0], self.stretch_pair[c][1]
+            wi, wj = weights[i], weights[j]
+            w = wi + wj
+            d = self.x[i] - self.x[j]
+            length = d.norm()
+            target = length
+            if length > longest[c]:
+                target = longest[c]
+            elif length < shortest[c]:
+                target = shortest[c]
+            if w > 0.0 and length > 1e-9 and target != length:
+                dl = (target - length) / w * relax
+                n = d / length
+                self.x[i] = self.x[i] + wi * dl * n
+                self.x[j] = self.x[j] - wj * dl * n
+                outside += 1
+        return outside
 
     @ti.func
     def _nearest_on(self, k, p, prev: ti.template()):
@@ -788,6 +853,256 @@ class XPBDSolver:
                     self.limit_w[i] = self.inv_mass[i] * (contact_weight if pushed > 0.0 else 1.0)
                 self.x[i] = p
         return touched
+
+    # ----------------------------------------------------------------- the body's surface
+
+    def _init_body(self, field: BodyField | None) -> None:
+        """Fields of the skinned-mesh collider (mirrorfit.cloth.body_field); stubs without it."""
+        self.has_body = field is not None
+        v = max(self.n_vertices, 1)
+        n_infl = field.n_influences if field is not None else 1
+        shape = field.sdf.shape if field is not None else (2, 2, 2)
+        n_bind = len(field.skin_joints) if field is not None else 1
+        self.n_infl = n_infl
+        self.bf_shape = tuple(int(n) for n in shape)
+        self.bf_origin = [float(c) for c in (field.origin if field is not None else (0, 0, 0))]
+        self.bf_spacing = float(field.spacing) if field is not None else 1.0
+        self.bf_sdf = ti.field(ti.f32, shape)
+        self.bf_near = ti.field(ti.i32, shape)
+        self.bf_skin_j = ti.Vector.field(4, ti.i32, n_bind)
+        self.bf_skin_w = ti.Vector.field(4, ti.f32, n_bind)
+        # Per influence: the joint it follows, its transform relative to that joint at the
+        # frame's two ends (lerped between), and its world-from-bind transform now and one
+        # substep ago. Per joint its bind pose (metres).
+        self.infl_joint = ti.field(ti.i32, n_infl)
+        self.infl_rel0 = ti.Matrix.field(3, 4, ti.f32, n_infl)
+        self.infl_rel1 = ti.Matrix.field(3, 4, ti.f32, n_infl)
+        self.infl_now = ti.Matrix.field(3, 4, ti.f32, n_infl)
+        self.infl_prev = ti.Matrix.field(3, 4, ti.f32, n_infl)
+        self.bind_rot = ti.Matrix.field(3, 3, ti.f32, max(self.n_joints, 1))
+        self.bind_pos = ti.Vector.field(3, ti.f32, max(self.n_joints, 1))
+        # Per cloth vertex its chart: the skin weights of its body point, whether the body is
+        # near enough to matter this frame, and the blended transform now and one substep ago.
+        self.ch_j = ti.Vector.field(4, ti.i32, v)
+        self.ch_w = ti.Vector.field(4, ti.f32, v)
+        self.ch_on = ti.field(ti.i32, v)
+        self.bm = ti.Matrix.field(3, 4, ti.f32, v)
+        self.bm_prev = ti.Matrix.field(3, 4, ti.f32, v)
+        self.bm_inv = ti.Matrix.field(3, 3, ti.f32, v)
+        self._field = field
+        if field is None:
+            return
+        self.bf_sdf.from_numpy(field.sdf.astype(np.float32))
+        self.bf_near.from_numpy(field.nearest.astype(np.int32))
+        self.bf_skin_j.from_numpy(field.skin_joints.astype(np.int32))
+        self.bf_skin_w.from_numpy(field.skin_weights.astype(np.float32))
+        self.infl_joint.from_numpy(np.asarray(field.body.influence_joint, np.int32))
+        body = field.body
+        bind_rot = np.zeros((max(self.n_joints, 1), 3, 3), np.float32)
+        bind_pos = np.zeros((max(self.n_joints, 1), 3), np.float32)
+        bind_rot[: self.n_joints] = body.bind_world_rot
+        bind_pos[: self.n_joints] = body.bind_world_pos * field.unit_m
+        self.bind_rot.from_numpy(bind_rot)
+        self.bind_pos.from_numpy(bind_pos)
+        self._joint_of = np.asarray(body.influence_joint)
+
+    def _upload_influences(self, world_pos: np.ndarray, world_rot: np.ndarray) -> None:
+        """Each influence relative to its joint at the frame's first and last pose."""
+        field = self._field
+        mats = field.influence_matrices(world_pos, world_rot)  # (2, I, 3, 4)
+        body = field.body
+        j = self._joint_of
+        a = world_rot[:, j] @ np.transpose(body.bind_world_rot[j], (0, 2, 1))[None]
+        t = world_pos[:, j] - np.einsum("nkab,kb->nka", a, body.bind_world_pos[j] * field.unit_m)
+        a_t = np.transpose(a, (0, 1, 3, 2))
+        rel = np.empty_like(mats)
+        rel[..., :3] = a_t @ mats[..., :3]
+        rel[..., 3] = np.einsum("nkab,nkb->nka", a_t, mats[..., 3] - t)
+        self.infl_rel0.from_numpy(rel[0].astype(np.float32))
+        self.infl_rel1.from_numpy(rel[1].astype(np.float32))
+
+    @ti.func
+    def _infl_at(self, i, s, steps):
+        # World from bind of influence i at substep boundary s: its joint's, times the
+        # influence's own turn about it (lerped over the frame).
+        j = self.infl_joint[i]
+        m = self.pose[s, j]
+        rot = ti.Matrix([[m[r, c] for c in range(3)] for r in range(3)])
+        pos = ti.Vector([m[0, 3], m[1, 3], m[2, 3]])
+        a = rot @ self.bind_rot[j].transpose()
+        t = pos - a @ self.bind_pos[j]
+        f = s / steps
+        rel = (1.0 - f) * self.infl_rel0[i] + f * self.infl_rel1[i]
+        lin = ti.Matrix([[rel[r, c] for c in range(3)] for r in range(3)])
+        off = ti.Vector([rel[0, 3], rel[1, 3], rel[2, 3]])
+        al = a @ lin
+        at = a @ off + t
+        return ti.Matrix([[al[r, 0], al[r, 1], al[r, 2], at[r]] for r in range(3)])
+
+    @ti.func
+    def _blend(self, ids, ws, mats: ti.template()):
+        m = ti.Matrix.zero(ti.f32, 3, 4)
+        for k in ti.static(range(4)):
+            m += ws[k] * mats[ids[k]]
+        return m
+
+    @ti.func
+    def _to_bind(self, m, p):
+        lin = ti.Matrix([[m[r, c] for c in range(3)] for r in range(3)])
+        inv = lin.inverse()
+        return inv @ (p - ti.Vector([m[0, 3], m[1, 3], m[2, 3]])), inv
+
+    @ti.func
+    def _apply(self, m, q):
+        return ti.Vector(
+            [m[r, 0] * q[0] + m[r, 1] * q[1] + m[r, 2] * q[2] + m[r, 3] for r in range(3)]
+        )
+
+    @ti.func
+    def _node(self, q):
+        # The grid node nearest bind-pose point q, and whether q lies on the grid.
+        on = 1
+        idx = ti.Vector([0, 0, 0])
+        for c in ti.static(range(3)):
+            f = (q[c] - self.bf_origin[c]) / self.bf_spacing
+            if f < 0.0 or f > self.bf_shape[c] - 1.0:
+                on = 0
+            idx[c] = ti.min(ti.max(int(f + 0.5), 0), self.bf_shape[c] - 1)
+        return idx, on
+
+    @ti.func
+    def _sdf(self, q):
+        # Trilinear signed distance at bind-pose point q and its gradient (1e3 off the grid).
+        d = 1e3
+        g = ti.Vector([0.0, 0.0, 0.0])
+        f = ti.Vector([0.0, 0.0, 0.0])
+        on = 1
+        for c in ti.static(range(3)):
+            f[c] = (q[c] - self.bf_origin[c]) / self.bf_spacing
+            if f[c] < 0.0 or f[c] >= self.bf_shape[c] - 1.0:
+                on = 0
+        if on:
+            i, j, k = int(f[0]), int(f[1]), int(f[2])
+            tx, ty, tz = f[0] - i, f[1] - j, f[2] - k
+            c000, c100 = self.bf_sdf[i, j, k], self.bf_sdf[i + 1, j, k]
+            c010, c110 = self.bf_sdf[i, j + 1, k], self.bf_sdf[i + 1, j + 1, k]
+            c001, c101 = self.bf_sdf[i, j, k + 1], self.bf_sdf[i + 1, j, k + 1]
+            c011, c111 = self.bf_sdf[i, j + 1, k + 1], self.bf_sdf[i + 1, j + 1, k + 1]
+            x00 = c000 + tx * (c100 - c000)
+            x10 = c010 + tx * (c110 - c010)
+            x01 = c001 + tx * (c101 - c001)
+            x11 = c011 + tx * (c111 - c011)
+            y0 = x00 + ty * (x10 - x00)
+            y1 = x01 + ty * (x11 - x01)
+            d = y0 + tz * (y1 - y0)
+            h = self.bf_spacing
+            dx0 = (c100 - c000) + ty * ((c110 - c010) - (c100 - c000))
+            dx1 = (c101 - c001) + ty * ((c111 - c011) - (c101 - c001))
+            g[0] = (dx0 + tz * (dx1 - dx0)) / h
+            g[1] = (x10 - x00 + tz * ((x11 - x01) - (x10 - x00))) / h
+            g[2] = (y1 - y0) / h
+        return d, g
+
+    @ti.kernel
+    def _chart(self, substeps: ti.i32, dt: ti.f32, margin: ti.f32):
+        # Per frame: each cloth vertex's body point, by inverse skinning from the nearest
+        # capsule's joint: map into the bind pose, take the nearest bind vertex's weights,
+        # blend, map again. The chart holds when the weights found there agree on the
+        # dominant influence; the body is near when within reach of the frame's motion.
+        for i in range(self.n_infl):
+            self.infl_now[i] = self._infl_at(i, 0, substeps)
+            self.infl_prev[i] = self._infl_at(i, substeps, substeps)  # (the frame's end)
+        for v in range(self.n_vertices):
+            p = self.x[v]
+            best_k, best = 0, 1e9
+            for k in range(self.n_capsules):
+                a, b = self.cap_sa[k, 0], self.cap_sb[k, 0]
+                axis = b - a
+                t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
+                gap = (p - (a + t * axis)).norm() - self._base_radius_at(k, t)
+                if gap < best:
+                    best, best_k = gap, k
+            m = self.infl_now[self.cap_joint[best_k]]
+            q, _inv0 = self._to_bind(m, p)
+            ids = ti.Vector([0, 0, 0, 0])
+            ws = ti.Vector([0.0, 0.0, 0.0, 0.0])
+            on = 1
+            for _step in range(_CHART_ITERATIONS + 1):
+                node, inside = self._node(q)
+                on = inside
+                near = self.bf_near[node]
+                ids, ws = self.bf_skin_j[near], self.bf_skin_w[near]
+                m = self._blend(ids, ws, self.infl_now)
+                q, _inv = self._to_bind(m, p)
+            node, inside = self._node(q)
+            again = self.bf_near[node]
+            top, top_again = 0, 0
+            for k in ti.static(range(1, 4)):
+                if ws[k] > ws[top]:
+                    top = k
+                if self.bf_skin_w[again][k] > self.bf_skin_w[again][top_again]:
+                    top_again = k
+            agree = int(ids[top] == self.bf_skin_j[again][top_again])
+            d, _grad = self._sdf(q)
+            travel = (self._apply(self._blend(ids, ws, self.infl_prev), q) - p).norm()
+            reach = margin + 0.02 + travel + self.v[v].norm() * dt
+            self.ch_j[v], self.ch_w[v] = ids, ws
+            self.ch_on[v] = int(on and inside and agree and d < reach)
+
+    @ti.kernel
+    def _place_body(self, s: ti.i32, steps: ti.i32):
+        self._place_body_f(s, steps)
+
+    @ti.func
+    def _place_body_f(self, s, steps):
+        for i in range(self.n_infl):
+            self.infl_prev[i] = self._infl_at(i, s - 1, steps)
+            self.infl_now[i] = self._infl_at(i, s, steps)
+        for v in range(self.n_vertices):
+            if self.ch_on[v]:
+                ids, ws = self.ch_j[v], self.ch_w[v]
+                m = self._blend(ids, ws, self.infl_now)
+                self.bm_prev[v] = self._blend(ids, ws, self.infl_prev)
+                self.bm[v] = m
+                _origin, inv = self._to_bind(m, ti.Vector([0.0, 0.0, 0.0]))
+                self.bm_inv[v] = inv
+
+    @ti.kernel
+    def _body_collide(self, margin: ti.f32, friction: ti.f32):
+        self._body_collide_f(margin, friction)
+
+    @ti.func
+    def _body_collide_f(self, margin, friction):
+        # Out of the skinned body mesh to `margin` from it, along its (mapped) gradient, with
+        # Coulomb friction against the body point's own motion. Returns the vertices moved.
+        moved_count = 0
+        for v in range(self.n_vertices):
+            if self.ch_on[v] and self.inv_mass[v] > 0.0:
+                p = self.x[v]
+                m, inv = self.bm[v], self.bm_inv[v]
+                q = inv @ (p - ti.Vector([m[0, 3], m[1, 3], m[2, 3]]))
+                d, g = self._sdf(q)
+                if d < margin:
+                    n = inv.transpose() @ g
+                    length = n.norm()
+                    if length > 1e-6:
+                        n = n / length
+                        push = (margin - d) / ti.max(length, 0.3)  # a Newton step, bounded
+                        p = p + n * push
+                        if friction > 0.0:
+                            surface = self._apply(m, q) - self._apply(self.bm_prev[v], q)
+                            rel = (p - self.x_prev[v]) - surface
+                            tangent = rel - rel.dot(n) * n
+                            slide = tangent.norm()
+                            if slide > 1e-12:
+                                limit = friction * push
+                                if slide <= limit:
+                                    p = p - tangent
+                                else:
+                                    p = p - tangent * (limit / slide)
+                        self.x[v] = p
+                        moved_count += 1
+        return moved_count
 
     @ti.kernel
     def _finish(self, h: ti.f32, max_speed: ti.f32):
