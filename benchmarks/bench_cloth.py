@@ -79,6 +79,7 @@ def main(argv=None) -> int:
     parser.add_argument("--clips", nargs="*", help="BVH files instead of a set")
     parser.add_argument("--split", choices=("train", "report"), help="the clips of splits.toml")
     parser.add_argument("--match", default="", help="only clips whose name contains this")
+    parser.add_argument("--part", default="1/1", help="I/N: every Nth clip from the Ith (shards)")
     parser.add_argument(
         "--compare", default="", help="solver overrides (JSON) of a second run per clip: speed"
     )
@@ -123,8 +124,9 @@ def main(argv=None) -> int:
     print(f"garment {args.garment}, {substeps} substeps, arch {arch} (init {init_s:.2f} s)")
     print(header)
     options = {"substeps": substeps}
-    for name, motion in motions(args):
-        if args.match and args.match not in name:
+    part, parts = (int(n) for n in args.part.split("/"))
+    for index, (name, motion) in enumerate(motions(args)):
+        if (args.match and args.match not in name) or index % parts != part - 1:
             continue
         if args.fps:
             motion = resample(motion, args.fps)

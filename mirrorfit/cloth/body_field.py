@@ -24,7 +24,7 @@ class BodyField:
     origin: np.ndarray  # (3,) metres: the grid's first node, bind pose
     spacing: float  # metres between nodes
     sdf: np.ndarray  # (nx, ny, nz) float32 signed distance to the bind mesh, negative inside
-    nearest: np.ndarray  # (nx, ny, nz) int32 nearest bind vertex
+    nearest: np.ndarray  # (nx, ny, nz) int32 nearest bind vertex (roughly, beyond the band)
     skin_joints: np.ndarray  # (B, 4) int32 skinning influences of the bind vertices
     skin_weights: np.ndarray  # (B, 4) float32
     body: object  # the BodyModel: its influences' transforms come from its skeleton and rig
@@ -62,16 +62,29 @@ class BodyField:
 def bake_body_field(
     body, unit_m: float, spacing: float = 0.01, band: float = 0.03, pad: float = 0.05
 ) -> BodyField:
-    """The body's bind mesh as a signed-distance grid of `spacing` metres (exact within `band`)."""
+    """The body's bind mesh as a signed-distance grid of `spacing` metres (exact within `band`,
+    clamped to +-band beyond)."""
     verts = np.asarray(body.vertices, np.float64) * unit_m
     faces = np.asarray(body.faces)
     lo = verts.min(axis=0) - pad
     shape = np.ceil((verts.max(axis=0) + pad - lo) / spacing).astype(int) + 1
     axes = [lo[k] + spacing * np.arange(shape[k]) for k in range(3)]
     nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    near_dist, nearest = cKDTree(verts).query(nodes)
+    # Beyond the band only the sign matters: the distance is clamped there, and the nearest
+    # vertex comes from a grid three times coarser (it only starts the solver's search).
+    tree = cKDTree(verts)
+    near_dist, nearest = tree.query(nodes, distance_upper_bound=band)
     in_band = near_dist < band
-    dist = near_dist.copy()
+    ijk = np.stack(np.meshgrid(*(np.arange(n) for n in shape), indexing="ij"), -1).reshape(-1, 3)
+    coarse_shape = (shape - 1) // 3 + 1
+    coarse_ijk = np.minimum(np.round(ijk / 3).astype(int), coarse_shape - 1)
+    coarse_nodes = lo + 3 * spacing * np.stack(
+        np.meshgrid(*(np.arange(n) for n in coarse_shape), indexing="ij"), -1
+    ).reshape(-1, 3)
+    _, coarse_near = tree.query(coarse_nodes)
+    coarse_flat = np.ravel_multi_index(coarse_ijk.T, coarse_shape)
+    nearest = np.where(in_band, nearest, coarse_near[coarse_flat])
+    dist = np.full(len(nodes), band)
     inside = np.zeros(len(nodes), bool)
     idx = np.flatnonzero(in_band)
     inc = vertex_faces(faces, len(verts))

@@ -63,23 +63,32 @@ def frame_penetration(
 ) -> tuple[float, float, float]:
     """One frame: (fraction deeper than the limit, deepest, farthest outside), in metres.
 
-    Exact distances are only needed for the points inside and for those that may be the
-    farthest: a point's nearest mesh vertex is at most one edge farther than its nearest
-    triangle.
+    Exact distances are only needed for some points: a point's nearest mesh vertex is never
+    nearer than its nearest triangle, so a point whose nearest vertex is within the depth limit
+    is not deeper, and one whose nearest vertex is nearer than a known distance is not farther.
     """
     inside = winding_numbers(points, body_vertices, body_faces) >= 1
     near_vertex, _ = cKDTree(body_vertices).query(points)
-    tri = body_vertices[body_faces]
-    longest = float(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=-1).max())
-    out = np.flatnonzero(~inside)
+
+    def exact(which: np.ndarray) -> np.ndarray:
+        return surface_distance(points[which], body_vertices, body_faces, 4, incidence)
+
     far = 0.0
+    out = np.flatnonzero(~inside)
     if len(out):
-        top = out[near_vertex[out] >= near_vertex[out].max() - longest]
-        far = float(surface_distance(points[top], body_vertices, body_faces, 4, incidence).max())
+        far = float(exact(out[[np.argmax(near_vertex[out])]])[0])
+        rivals = out[near_vertex[out] > far]
+        far = max(far, float(exact(rivals).max(initial=0.0)))
     deep = np.flatnonzero(inside)
-    depth = surface_distance(points[deep], body_vertices, body_faces, 4, incidence)
-    fraction = float((depth > depth_limit_m).sum() / max(len(points), 1))
-    return fraction, float(depth.max(initial=0.0)), far
+    fraction, depth = 0.0, 0.0
+    if len(deep):
+        maybe = deep[near_vertex[deep] > depth_limit_m]
+        d = exact(maybe)
+        fraction = float((d > depth_limit_m).sum() / len(points))
+        depth = float(d.max(initial=0.0))
+        if not len(maybe):  # all within the limit: the deepest of those
+            depth = float(exact(deep[[np.argmax(near_vertex[deep])]])[0])
+    return fraction, depth, far
 
 
 def frame_stats(

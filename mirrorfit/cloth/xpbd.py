@@ -886,10 +886,12 @@ class XPBDSolver:
         self.ch_j = ti.Vector.field(4, ti.i32, v)
         self.ch_w = ti.Vector.field(4, ti.f32, v)
         self.ch_on = ti.field(ti.i32, v)
+        self.ch_top = ti.field(ti.i32, v)  # its dominant influence (-1: none yet)
         self.bm = ti.Matrix.field(3, 4, ti.f32, v)
         self.bm_prev = ti.Matrix.field(3, 4, ti.f32, v)
         self.bm_inv = ti.Matrix.field(3, 3, ti.f32, v)
         self._field = field
+        self.ch_top.fill(-1)
         if field is None:
             return
         self.bf_sdf.from_numpy(field.sdf.astype(np.float32))
@@ -1014,6 +1016,7 @@ class XPBDSolver:
             self.infl_prev[i] = self._infl_at(i, substeps, substeps)  # (the frame's end)
         for v in range(self.n_vertices):
             p = self.x[v]
+            # Start from the nearest capsule's joint.
             best_k, best = 0, 1e9
             for k in range(self.n_capsules):
                 a, b = self.cap_sa[k, 0], self.cap_sb[k, 0]
@@ -1022,7 +1025,8 @@ class XPBDSolver:
                 gap = (p - (a + t * axis)).norm() - self._base_radius_at(k, t)
                 if gap < best:
                     best, best_k = gap, k
-            m = self.infl_now[self.cap_joint[best_k]]
+            start = self.cap_joint[best_k]
+            m = self.infl_now[start]
             q, _inv0 = self._to_bind(m, p)
             ids = ti.Vector([0, 0, 0, 0])
             ws = ti.Vector([0.0, 0.0, 0.0, 0.0])
@@ -1047,6 +1051,7 @@ class XPBDSolver:
             travel = (self._apply(self._blend(ids, ws, self.infl_prev), q) - p).norm()
             reach = margin + 0.02 + travel + self.v[v].norm() * dt
             self.ch_j[v], self.ch_w[v] = ids, ws
+            self.ch_top[v] = ids[top] if on and inside else -1
             self.ch_on[v] = int(on and inside and agree and d < reach)
 
     @ti.kernel
@@ -1062,7 +1067,10 @@ class XPBDSolver:
             if self.ch_on[v]:
                 ids, ws = self.ch_j[v], self.ch_w[v]
                 m = self._blend(ids, ws, self.infl_now)
-                self.bm_prev[v] = self._blend(ids, ws, self.infl_prev)
+                if s == 1:
+                    self.bm_prev[v] = self._blend(ids, ws, self.infl_prev)
+                else:
+                    self.bm_prev[v] = self.bm[v]
                 self.bm[v] = m
                 _origin, inv = self._to_bind(m, ti.Vector([0.0, 0.0, 0.0]))
                 self.bm_inv[v] = inv
