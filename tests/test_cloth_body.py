@@ -61,8 +61,9 @@ def test_tshirt_stays_out_of_the_drawn_body_and_within_strain(walk):
     init_taichi("cpu")
     motion, body = walk
     garment = load_garment("tshirt")
-    garment.resolution_cm = 3.0  # coarse: quick
-    d = drape(motion, garment, substeps=25, lead_in_frames=10, settle_frames=5, body=body)
+    d = drape(
+        motion.slice(0, 12), garment, substeps=50, lead_in_frames=30, settle_frames=15, body=body
+    )
     g = d.garment
     render = g.mesh.render
     positions = render.positions(d.proxy_positions.astype(float))

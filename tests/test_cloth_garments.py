@@ -64,6 +64,9 @@ def test_a_garment_file_starts_from_the_preset_of_its_kind(tmp_path):
         ("[solver]\ncontact_yield = 1.0\n", "contact_yield"),
         ("[solver]\nstrain_limit_contact_weight = 0.0\n", "strain_limit_contact_weight"),
         ("[solver]\nstrain_guard = 0.03\n", "strain_guard"),
+        ("[solver]\ncompression_limit = 1.5\n", "compression_limit"),
+        ("[solver]\nbody_grid = 0.5\n", "body_grid"),
+        ("[solver]\nbody_margin = -0.001\n", "body_margin"),
         ('kind = "toga"\n', "kind"),
     ],
 )

@@ -386,3 +386,25 @@ def test_nan_guard_and_velocity_clamp():
     assert np.isfinite(out).all()
     assert sim.guard_count > 0
     assert np.linalg.norm(sim.velocities(), axis=1).max() <= 5.0 + 1e-3
+
+
+def test_compression_is_limited_like_stretch():
+    # A sleeve held at one ring around an arm that slides into it, friction at its most: the
+    # contacts drag the cloth into an accordion against the ring. The limit keeps every edge
+    # at least (1 - compression_limit) of its rest length; without it edges crumple shorter.
+    mesh, arm = tube()
+    arm = dataclasses.replace(arm, joint=np.array([1]))
+    worst = {}
+    for limit in (0.0, 0.06):
+        params = SolverParams(friction=1.0, compression_limit=limit, strain_guard=0.0)
+        sim = solver(mesh, arm, params, n_joints=2)
+        shortest = []
+        for f in range(12):
+            pos = np.zeros((5, 2, 3))
+            pos[:, 1, 0] = -0.6 * DT * (f + np.linspace(0, 1, 5))  # the arm slides in at 0.6 m/s
+            sim.set_pose_track(pos, np.tile(np.eye(3), (5, 2, 1, 1)))
+            x = sim.simulate(DT, 4)
+            shortest.append(-edge_strain(x, mesh.stretch, mesh.stretch_rest).min())
+        worst[limit] = max(shortest)
+    assert worst[0.0] > 0.10
+    assert worst[0.06] <= 0.06 + 0.01

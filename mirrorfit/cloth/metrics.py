@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from mirrorfit.cloth.mesh import unique_edges
+from mirrorfit.cloth.mesh import edge_strain, unique_edges
 from mirrorfit.cloth.mesh_distance import surface_distance, vertex_faces, winding_numbers
 
 
@@ -46,12 +46,6 @@ class DrapeStats:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-
-def edge_strain(positions: np.ndarray, edges: np.ndarray, rest_length: np.ndarray) -> np.ndarray:
-    """(..., E) signed strain length / rest - 1 of the edges of positions (..., V, 3)."""
-    d = positions[..., edges[:, 0], :] - positions[..., edges[:, 1], :]
-    return np.linalg.norm(d, axis=-1) / rest_length - 1.0
 
 
 def frame_penetration(
