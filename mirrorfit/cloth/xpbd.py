@@ -2,8 +2,11 @@
 
 Per substep: colliders and attachment targets from the substep's interpolated pose, predict
 (gravity, damping), distance constraints (stretch, bending) by coloured Gauss-Seidel, attachments,
-long-range tethers, capsule collisions with friction, a strain limit, a second (tolerant)
-collision pass and a strain guard after it, then velocities with a clamp and a NaN guard. No
+long-range tethers, capsule collisions with friction, then the body mesh's own surface (with a
+BodyField: its bind-pose signed-distance grid, each cloth vertex mapped back through the skin
+weights of its body point, found once a frame), a strain limit both ways (stretch and
+compression), a second (tolerant) pass of both collisions and a strain guard after it, then
+velocities with a clamp and a NaN guard. No
 kernel adds floats atomically, so a run is the same bit for bit every time. On a CPU one kernel
 (`_frame`) runs every substep of a frame on one thread, the same steps as @ti.func bodies in the
 same order: the loops are too small to gain from threads, and launching some 14 kernels a
