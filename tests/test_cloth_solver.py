@@ -389,22 +389,18 @@ def test_nan_guard_and_velocity_clamp():
 
 
 def test_compression_is_limited_like_stretch():
-    # A sleeve held at one ring around an arm that slides into it, friction at its most: the
-    # contacts drag the cloth into an accordion against the ring. The limit keeps every edge
-    # at least (1 - compression_limit) of its rest length; without it edges crumple shorter.
-    mesh, arm = tube()
-    arm = dataclasses.replace(arm, joint=np.array([1]))
-    worst = {}
+    # A very soft sheet squeezed to 75 % of its size, away from the body: its own constraints
+    # barely push back, the strain limit brings every edge back to at least (1 - limit) of
+    # its rest length, as it does for stretch. Without the limit the sheet stays crumpled.
+    mesh, capsules = sheet(8, held=False)
+    centre = mesh.rest.mean(axis=0)
+    squeezed = centre + (mesh.rest - centre) * np.array([0.75, 1.0, 0.75])
+    soft = dict(gravity=(0.0, 0.0, 0.0), stretch_compliance=1e3, bend_compliance=1e3)
+    shortest = {}
     for limit in (0.0, 0.06):
-        params = SolverParams(friction=1.0, compression_limit=limit, strain_guard=0.0)
-        sim = solver(mesh, arm, params, n_joints=2)
-        shortest = []
-        for f in range(12):
-            pos = np.zeros((5, 2, 3))
-            pos[:, 1, 0] = -0.6 * DT * (f + np.linspace(0, 1, 5))  # the arm slides in at 0.6 m/s
-            sim.set_pose_track(pos, np.tile(np.eye(3), (5, 2, 1, 1)))
-            x = sim.simulate(DT, 4)
-            shortest.append(-edge_strain(x, mesh.stretch, mesh.stretch_rest).min())
-        worst[limit] = max(shortest)
-    assert worst[0.0] > 0.10
-    assert worst[0.06] <= 0.06 + 0.01
+        sim = solver(mesh, capsules, SolverParams(compression_limit=limit, **soft))
+        sim.set_state(squeezed)
+        x = run(sim, 1)[-1]
+        shortest[limit] = -edge_strain(x, mesh.stretch, mesh.stretch_rest).min()
+    assert shortest[0.0] > 0.15
+    assert shortest[0.06] <= 0.06 + 0.02

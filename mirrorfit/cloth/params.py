@@ -43,6 +43,9 @@ class SolverParams:
     body_margin: float = 0.004  # m
     body_tolerance: float = 0.004  # m
     body_grid: float = 0.01  # m between the nodes of the body's signed-distance grid
+    # Vertices deeper than this in the body mesh are left to the (soft) capsules: squeezed
+    # where two limbs press together, whose skinned meshes overlap.
+    body_depth: float = 0.02
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
     collision_passes: int = 2  # push-out passes (overlapping capsules need more than one)
 
@@ -62,6 +65,7 @@ class SolverParams:
             "recollide_tolerance",
             "body_margin",
             "body_tolerance",
+            "body_depth",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.{name} must not be negative, got {getattr(self, name)}")

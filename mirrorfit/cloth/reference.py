@@ -129,7 +129,8 @@ class ReferenceSolver:
             length = np.linalg.norm(d, axis=1)
             target = np.clip(length, shortest[lo:hi], longest[lo:hi])
             ok = (w[i] + w[j] > 0) & (length > 1e-9) & (target != length)
-            dl = relax * np.where(ok, (target - length) / np.maximum(w[i] + w[j], 1e-30), 0.0)
+            r = np.where(length > longest[lo:hi], relax, 1.0)  # compression not over-relaxed
+            dl = r * np.where(ok, (target - length) / np.maximum(w[i] + w[j], 1e-30), 0.0)
             n = d / np.maximum(length, 1e-9)[:, None]
             self.x[i] += (w[i] * dl)[:, None] * n
             self.x[j] -= (w[j] * dl)[:, None] * n

@@ -29,6 +29,7 @@ from mirrorfit.cloth.params import SolverParams
 MAX_CANDIDATES = 8  # capsules tested per vertex and substep (the nearest, gathered per frame)
 GATHER_SAMPLES = 4  # the frame's capsule paths are sampled at this many intervals for the gather
 _MAX_COORD = 1e4  # metres: beyond this a vertex is treated like a NaN
+_MAX_BODY_PUSH = 0.002  # m a substep the body mesh moves a vertex at most
 _CHART_ITERATIONS = 2  # fixed-point steps of the inverse skinning that finds a vertex's weights
 
 
@@ -68,6 +69,7 @@ class XPBDSolver:
     ):
         params.validate()
         self.params = params
+        self.body_depth = float(params.body_depth)  # (a constant of the kernels)
         self.mesh = mesh
         self.n_vertices = mesh.n_vertices
         self.n_joints = n_joints
@@ -564,12 +566,14 @@ class XPBDSolver:
             d = self.x[i] - self.x[j]
             length = d.norm()
             target = length
-            if length > longest[c]:
+            r = relax  # over-relaxed for stretch; compression plain (over-relaxing it both
+            if length > longest[c]:  # ways makes neighbouring edges overshoot in turn)
                 target = longest[c]
             elif length < shortest[c]:
                 target = shortest[c]
+                r = 1.0
             if w > 0.0 and length > 1e-9 and target != length:
-                dl = (target - length) / w * relax
+                dl = (target - length) / w * r
                 n = d / length
                 self.x[i] = self.x[i] + wi * dl * n
                 self.x[j] = self.x[j] - wj * dl * n
@@ -1093,12 +1097,15 @@ class XPBDSolver:
                 m, inv = self.bm[v], self.bm_inv[v]
                 q = inv @ (p - ti.Vector([m[0, 3], m[1, 3], m[2, 3]]))
                 d, g = self._sdf(q)
-                if d < margin:
+                # Deeper than body_depth: squeezed where limbs press together (skinned parts
+                # overlap there) or a chart that lost track; the soft capsules have it.
+                if d < margin and d > -self.body_depth:
                     n = inv.transpose() @ g
                     length = n.norm()
                     if length > 1e-6:
                         n = n / length
-                        push = (margin - d) / ti.max(length, 0.3)  # a Newton step, bounded
+                        # A Newton step, at most _MAX_BODY_PUSH a substep: eased out, not flung.
+                        push = ti.min((margin - d) / ti.max(length, 0.3), _MAX_BODY_PUSH)
                         p = p + n * push
                         if friction > 0.0:
                             surface = self._apply(m, q) - self._apply(self.bm_prev[v], q)
