@@ -259,7 +259,10 @@ def test_a_finger_swept_through_the_hem_does_not_tear_it():
     guard = preset("dress").solver.strain_guard
     worst = {}
     for g in (0.0, guard):
-        sim = solver(mesh, finger, dataclasses.replace(preset("dress").solver, strain_guard=g))
+        # (Unguarded, without the compression limit either: that limit alone spreads the hem.)
+        off = {} if g else {"compression_limit": 0.0}
+        params = dataclasses.replace(preset("dress").solver, strain_guard=g, **off)
+        sim = solver(mesh, finger, params)
         strain, deep = [], []
         for f in range(6):
             pos, rot = finger_track(f)
@@ -278,7 +281,9 @@ def test_the_guard_in_the_kernels_matches_the_numpy_reference():
     params = preset("dress").solver
     sim = solver(mesh, finger, params)
     ref = ReferenceSolver(mesh, finger, params)
-    unguarded = ReferenceSolver(mesh, finger, dataclasses.replace(params, strain_guard=0.0))
+    unguarded = ReferenceSolver(
+        mesh, finger, dataclasses.replace(params, strain_guard=0.0, compression_limit=0.0)
+    )
     for f in range(3):
         pos, rot = finger_track(f)
         for s in (sim, ref, unguarded):
