@@ -259,9 +259,9 @@ def test_a_finger_swept_through_the_hem_does_not_tear_it():
     guard = preset("dress").solver.strain_guard
     worst = {}
     for g in (0.0, guard):
-        # (Unguarded, without the compression limit either: that limit alone spreads the hem.)
-        off = {} if g else {"compression_limit": 0.0}
-        params = dataclasses.replace(preset("dress").solver, strain_guard=g, **off)
+        # Stretch only: the compression limit alone keeps this hem from tearing (and lets one
+        # vertex dip 5 mm into the finger), which would hide what the guard does.
+        params = dataclasses.replace(preset("dress").solver, strain_guard=g, compression_limit=0.0)
         sim = solver(mesh, finger, params)
         strain, deep = [], []
         for f in range(6):
