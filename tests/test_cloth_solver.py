@@ -259,7 +259,10 @@ def test_a_finger_swept_through_the_hem_does_not_tear_it():
     guard = preset("dress").solver.strain_guard
     worst = {}
     for g in (0.0, guard):
-        sim = solver(mesh, finger, dataclasses.replace(preset("dress").solver, strain_guard=g))
+        # Stretch only: the compression limit alone keeps this hem from tearing (and lets one
+        # vertex dip 5 mm into the finger), which would hide what the guard does.
+        params = dataclasses.replace(preset("dress").solver, strain_guard=g, compression_limit=0.0)
+        sim = solver(mesh, finger, params)
         strain, deep = [], []
         for f in range(6):
             pos, rot = finger_track(f)
@@ -278,7 +281,9 @@ def test_the_guard_in_the_kernels_matches_the_numpy_reference():
     params = preset("dress").solver
     sim = solver(mesh, finger, params)
     ref = ReferenceSolver(mesh, finger, params)
-    unguarded = ReferenceSolver(mesh, finger, dataclasses.replace(params, strain_guard=0.0))
+    unguarded = ReferenceSolver(
+        mesh, finger, dataclasses.replace(params, strain_guard=0.0, compression_limit=0.0)
+    )
     for f in range(3):
         pos, rot = finger_track(f)
         for s in (sim, ref, unguarded):
@@ -386,3 +391,21 @@ def test_nan_guard_and_velocity_clamp():
     assert np.isfinite(out).all()
     assert sim.guard_count > 0
     assert np.linalg.norm(sim.velocities(), axis=1).max() <= 5.0 + 1e-3
+
+
+def test_compression_is_limited_like_stretch():
+    # A very soft sheet squeezed to 75 % of its size, away from the body: its own constraints
+    # barely push back, the strain limit brings every edge back to at least (1 - limit) of
+    # its rest length, as it does for stretch. Without the limit the sheet stays crumpled.
+    mesh, capsules = sheet(8, held=False)
+    centre = mesh.rest.mean(axis=0)
+    squeezed = centre + (mesh.rest - centre) * np.array([0.75, 1.0, 0.75])
+    soft = dict(gravity=(0.0, 0.0, 0.0), stretch_compliance=1e3, bend_compliance=1e3)
+    shortest = {}
+    for limit in (0.0, 0.06):
+        sim = solver(mesh, capsules, SolverParams(compression_limit=limit, **soft))
+        sim.set_state(squeezed)
+        x = run(sim, 1)[-1]
+        shortest[limit] = -edge_strain(x, mesh.stretch, mesh.stretch_rest).min()
+    assert shortest[0.0] > 0.15
+    assert shortest[0.06] <= 0.06 + 0.02
