@@ -40,10 +40,16 @@ DEFAULTS = stage.SimulateConfig()
 @click.option(
     "--fps", type=float, default=None, help="Simulate at this frame rate (default: the BVH's)."
 )
+@click.option(
+    "--cuts",
+    default=None,
+    help="Frames of the BVH where the pose jumps (e.g. 120,245): the garment is draped afresh "
+    "there, as at every jump found ([redrape] in the config).",
+)
 @common_options
 @reports_errors
 def command(
-    pose, garment, out, export_obj, export_pc2, export_body, arch, substeps, fps,
+    pose, garment, out, export_obj, export_pc2, export_body, arch, substeps, fps, cuts,
     seed, config_path, quiet, debug,
 ):  # fmt: skip
     config = load_config(
@@ -52,8 +58,11 @@ def command(
         {"arch": arch, "substeps": substeps, "fps": fps, "seed": seed},
         "simulate",
     )
+    named = stage.parse_cuts(cuts)
     with ProgressBar(quiet) as bar:
-        report = stage.run(pose, garment, out, config, export_obj, export_pc2, export_body, bar)
+        report = stage.run(
+            pose, garment, out, config, export_obj, export_pc2, export_body, bar, named
+        )
     if not quiet:
         click.echo(
             f"wrote {out}: {report.frames} frames, {report.render_vertices} vertices "
@@ -61,3 +70,10 @@ def command(
             f"{report.frames_per_second:.1f} frames/s after {report.compile_s:.1f} s compiling",
             err=True,
         )
+        if report.redrape_frames:
+            frames = ", ".join(str(f) for f in report.redrape_frames)
+            click.echo(
+                f"re-draped at {len(report.redrape_frames)} cut(s), frames {frames} "
+                f"({report.named_cuts} named by --cuts)",
+                err=True,
+            )

@@ -146,3 +146,61 @@ def substep_poses(skeleton: Skeleton, keys: KeyPoses, segment: int, substeps: in
 def key_world_poses(skeleton: Skeleton, keys: KeyPoses, which: np.ndarray):
     """World poses of the keys `which` (indices)."""
     return world_poses(skeleton, keys.quat[which], keys.trans[which])
+
+
+def _gaussian_smooth(values: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian filter along axis 0 (edges held: the ends are repeated)."""
+    radius = max(1, int(np.ceil(3.0 * sigma)))
+    taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    taps /= taps.sum()
+    padded = np.concatenate(
+        [np.repeat(values[:1], radius, 0), values, np.repeat(values[-1:], radius, 0)]
+    )
+    out = np.zeros_like(values, dtype=np.float64)
+    for i, w in enumerate(taps):
+        out += w * padded[i : i + len(values)]
+    return out
+
+
+@dataclass
+class JitterSplit:
+    """Keys whose hips follow a smoothed path, and per key the rigid transform back to the
+    hips' own path: world = rot @ driven + pos (world units)."""
+
+    keys: KeyPoses
+    rot: np.ndarray  # (K, 3, 3)
+    pos: np.ndarray  # (K, 3)
+
+
+def split_jitter(skeleton: Skeleton, keys: KeyPoses, hips: int, sigma_keys: float) -> JitterSplit:
+    """Part the hips' motion into a smooth path (the cloth's inertia follows it) and a fast rest
+    that carries the whole body, and the garment with it, rigidly.
+
+    A per-frame pose regressor shakes the hips by centimetres and degrees from frame to frame,
+    accelerations no body has; followed dynamically, that shaking flings the cloth off the body
+    and tangles it. The solver is driven by the body moved along the smooth path, and each of
+    its frames is then moved rigidly onto the hips' real place, so the garment meets the body
+    in every frame exactly as in the solver. On steady motion the rest is millimetres.
+    """
+    n_keys = len(keys.quat)
+    eye = np.tile(np.eye(3), (n_keys, 1, 1))
+    if sigma_keys <= 0:
+        return JitterSplit(keys, eye, np.zeros((n_keys, 3)))
+    pos, rot = key_world_poses(skeleton, keys, np.arange(n_keys))
+    hips_pos, hips_rot = pos[:, hips], rot[:, hips]
+    smooth_pos = _gaussian_smooth(hips_pos, sigma_keys)
+    quat = _align(_quats(hips_rot)[:, None])[:, 0]
+    smooth_quat = _gaussian_smooth(quat, sigma_keys)
+    smooth_quat /= np.linalg.norm(smooth_quat, axis=1, keepdims=True)
+    smooth_rot = Rotation.from_quat(smooth_quat).as_matrix()
+    jitter_rot = hips_rot @ np.transpose(smooth_rot, (0, 2, 1))  # raw = jitter @ smooth
+    jitter_pos = hips_pos - np.einsum("kab,kb->ka", jitter_rot, smooth_pos)
+    # Every root joint moved by the inverse: the whole body lands on the smooth path.
+    inv_rot = np.transpose(jitter_rot, (0, 2, 1))
+    driven_quat, driven_trans = keys.quat.copy(), keys.trans.copy()
+    for root in np.flatnonzero(np.asarray(skeleton.parents) < 0):
+        root_rot = Rotation.from_quat(keys.quat[:, root]).as_matrix()
+        driven_quat[:, root] = _quats(inv_rot @ root_rot)
+        driven_trans[:, root] = np.einsum("kab,kb->ka", inv_rot, keys.trans[:, root] - jitter_pos)
+    driven = KeyPoses(_align(driven_quat), driven_trans, keys.shown, keys.settling)
+    return JitterSplit(driven, jitter_rot, jitter_pos)

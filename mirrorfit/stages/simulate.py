@@ -1,6 +1,11 @@
-"""`simulate`: drape a garment over the body driven by a BVH; write cloth.npz (+ OBJ, PC2, body)."""
+"""`simulate`: drape a garment over the body driven by a BVH; write cloth.npz (+ OBJ, PC2, body).
 
-from dataclasses import dataclass
+Where the pose jumps (a cut found by skeleton/cuts.py, as synth finds them, or one the user
+names) the garment is draped afresh on the new pose; cloth.npz lists those frames.
+"""
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +17,26 @@ from mirrorfit.errors import ConfigError, InputError
 from mirrorfit.io.bvh import read_bvh
 from mirrorfit.io.cloth import write_cloth, write_obj_sequence, write_pc2
 from mirrorfit.progress import Progress, no_progress
+from mirrorfit.skeleton.cuts import CutConfig, find_cuts, split_at
+from mirrorfit.skeleton.model import Motion
+
+
+@dataclass
+class RedrapeConfig:
+    """Where the garment is draped afresh, and how."""
+
+    detect: bool = True  # find cuts where the pose jumps (the bounds in [cuts]); else only --cuts
+    lead_in_s: float = 0.5  # hidden blend from the garment's bind pose to the frame after a cut
+    settle_s: float = 0.25  # then hold that frame while the cloth comes to rest
+    # Gaussian sigma (s) of the hips' path the cloth's inertia follows; the faster rest (a
+    # regressor's frame-to-frame jitter) carries the garment rigidly (cloth/track.split_jitter).
+    smooth_hips_s: float = 0.05
+
+    def validate(self) -> None:
+        if self.lead_in_s <= 0 or self.settle_s < 0:
+            raise ConfigError("redrape.lead_in_s must be positive and settle_s not negative")
+        if not 0 <= self.smooth_hips_s <= 1:
+            raise ConfigError(f"redrape.smooth_hips_s must be in 0..1, got {self.smooth_hips_s}")
 
 
 @dataclass
@@ -24,8 +49,12 @@ class SimulateConfig:
     arch: str = "auto"  # auto, cpu, cuda or vulkan
     cpu_threads: int = 0  # Taichi's CPU threads (0: its default)
     seed: int = 0  # nothing is random; kept for the record
+    cuts: CutConfig = field(default_factory=CutConfig)  # a frame step beyond these is a cut
+    redrape: RedrapeConfig = field(default_factory=RedrapeConfig)
 
     def validate(self) -> None:
+        self.cuts.validate()
+        self.redrape.validate()
         if not 1 <= self.substeps <= 128:
             raise ConfigError(f"simulate.substeps must be within 1..128, got {self.substeps}")
         if self.fps < 0 or self.fps > 240:
@@ -46,6 +75,9 @@ class SimulateConfig:
             lead_in_frames=max(1, round(self.lead_in_s * fps)),
             settle_frames=round(self.settle_s * fps),
             settle_damping=self.settle_damping,
+            redrape_lead_in_frames=max(1, round(self.redrape.lead_in_s * fps)),
+            redrape_settle_frames=round(self.redrape.settle_s * fps),
+            jitter_sigma_frames=self.redrape.smooth_hips_s * fps,
         )
 
 
@@ -61,6 +93,47 @@ class SimulateReport:
     simulate_s: float  # every later frame
     frames_per_second: float  # simulated frames per second, compile excluded
     guard_events: int
+    redrape_frames: list[int]  # output frames where the garment was draped afresh
+    cut_frames: list[int]  # the same cuts as frames of the BVH
+    named_cuts: int  # how many of them the user named (--cuts)
+
+
+def parse_cuts(text: str | None) -> list[int]:
+    """`120,245` -> [120, 245] (frames of the BVH; each starts a new piece)."""
+    if text is None or not text.strip():
+        return []
+    try:
+        return [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ConfigError(f"--cuts: expected frame numbers like 120,245, got {text!r}") from None
+
+
+def motion_cuts(
+    motion: Motion, hips: int, config: SimulateConfig, named: Sequence[int], source
+) -> list[int]:
+    """The frames i (0 < i < F) where the garment is draped afresh: the named ones and, with
+    redrape.detect, every step from i - 1 to i faster than a body moves."""
+    bad = [c for c in named if not 0 < c < motion.n_frames]
+    if bad:
+        raise InputError(
+            source, f"--cuts {bad[0]} is not a frame after the first (1..{motion.n_frames - 1})"
+        )
+    found = find_cuts(motion, hips, config=config.cuts) if config.redrape.detect else []
+    return sorted({int(c) for c in named} | {int(c) for c in found})
+
+
+def resample_pieces(motion: Motion, cuts: list[int], fps: float) -> tuple[Motion, list[int]]:
+    """The motion at `fps`, each piece between cuts resampled alone (no blend across a jump);
+    the cuts as frames of the result."""
+    from mirrorfit.skeleton.resample import resample
+
+    parts, starts, done = [], [], 0
+    for a, b in split_at(motion, np.asarray(cuts, dtype=np.int64)):
+        part = resample(motion.slice(a, b), fps)
+        parts.append(part.values)
+        starts.append(done)
+        done += part.n_frames
+    return Motion(motion.skeleton, np.concatenate(parts), 1.0 / fps), starts[1:]
 
 
 def run(
@@ -72,12 +145,15 @@ def run(
     export_pc2: str | Path | None = None,
     export_body: str | Path | None = None,
     progress: Progress = no_progress,
+    cuts: Sequence[int] = (),
 ) -> SimulateReport:
-    """Simulate `garment` (tshirt, dress or a TOML file) on the motion in the BVH `pose`."""
+    """Simulate `garment` (tshirt, dress or a TOML file) on the motion in the BVH `pose`.
+
+    cuts: frames of the BVH where the pose jumps, besides those found (config.redrape).
+    """
     from mirrorfit.cloth.backend import init_taichi
     from mirrorfit.cloth.drape import drape
     from mirrorfit.cloth.garments import check_skeleton, load_garment
-    from mirrorfit.skeleton.resample import resample
 
     config = config or SimulateConfig()
     config.validate()
@@ -87,11 +163,13 @@ def run(
     if motion.n_frames < 1:
         raise InputError(pose, "the motion has no frames")
     try:
-        check_skeleton(garment_config, motion.skeleton)
+        roles = check_skeleton(garment_config, motion.skeleton)
     except ConfigError as exc:
         raise InputError(pose, str(exc)) from None
+    source_cuts = motion_cuts(motion, roles["hips"], config, cuts, pose)
+    frame_cuts = source_cuts
     if config.fps and abs(config.fps - motion.fps) > 1e-6:
-        motion = resample(motion, config.fps)
+        motion, frame_cuts = resample_pieces(motion, source_cuts, config.fps)
     arch = init_taichi(config.arch, config.cpu_threads or None)
     fps = motion.fps
     try:
@@ -99,6 +177,7 @@ def run(
             motion,
             garment_config,
             **config.drape_options(fps),
+            cuts=frame_cuts,
             progress=progress,
         )
     except ConfigError as exc:
@@ -114,8 +193,11 @@ def run(
         "simulate": to_dict(config),
         "garment": to_dict(garment_config),
         "arch": arch,
+        "redrape_frames": [int(c) for c in result.redrape_frames],
+        "cut_source_frames": source_cuts,
     }
     extra = {
+        "redrape_frames": result.redrape_frames.astype(np.int64),
         "proxy_faces": mesh.faces,
         "proxy_rest_vertices": (mesh.rest / unit_m).astype(np.float32),
         "proxy_positions": (result.proxy_positions / unit_m).astype(np.float32),
@@ -147,4 +229,7 @@ def run(
         simulate_s=t.simulate_s,
         frames_per_second=t.frames_per_second,
         guard_events=result.guard_events,
+        redrape_frames=[int(c) for c in result.redrape_frames],
+        cut_frames=source_cuts,
+        named_cuts=len(set(cuts)),
     )
