@@ -149,12 +149,19 @@ def key_world_poses(skeleton: Skeleton, keys: KeyPoses, which: np.ndarray):
 
 
 def _gaussian_smooth(values: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian filter along axis 0 (edges held: the ends are repeated)."""
+    """Gaussian filter along axis 0. Past the ends the path goes on as point reflections of
+    itself, so a steady drift (a walk) passes unchanged up to the last frame."""
+    if len(values) < 2:
+        return np.array(values, dtype=np.float64)
     radius = max(1, int(np.ceil(3.0 * sigma)))
     taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
     taps /= taps.sum()
+    reach = min(radius, len(values) - 1)
+    head = 2 * values[:1] - values[reach:0:-1]
+    tail = 2 * values[-1:] - values[-2 : -reach - 2 : -1]
+    pad = radius - reach  # a path shorter than the filter: hold its ends beyond the reflection
     padded = np.concatenate(
-        [np.repeat(values[:1], radius, 0), values, np.repeat(values[-1:], radius, 0)]
+        [np.repeat(head[:1], pad, 0), head, values, tail, np.repeat(tail[-1:], pad, 0)]
     )
     out = np.zeros_like(values, dtype=np.float64)
     for i, w in enumerate(taps):
