@@ -195,3 +195,24 @@ def retarget(motion: Motion, rig: str) -> Motion:
             )
             values[:, starts[j] : starts[j] + 3] = local
     return Motion(skeleton, values, motion.frame_time)
+
+
+def write_fixtures(folder) -> None:
+    """The stored test BVHs (tests/data/): a short built-in walk on each rig."""
+    from pathlib import Path
+
+    from mirrorfit.io.bvh import write_bvh
+    from mirrorfit.skeleton.procedural import generate
+
+    for rig, name in FIXTURES.items():
+        write_bvh(Path(folder) / name, retarget(generate(*FIXTURE_MOTION), rig))
+
+
+FIXTURES = {"cc": "cc_base_walk.bvh", "mixamo": "mixamo_walk.bvh"}
+FIXTURE_MOTION = ("walk", 16, 0)  # procedural.generate(kind, frames, seed)
+
+if __name__ == "__main__":  # python tests/rigs.py: rewrite tests/data/*.bvh
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1]))
+    write_fixtures(__import__("pathlib").Path(__file__).resolve().parent / "data")
