@@ -13,6 +13,16 @@ hips 5.2 m/s (dash), hips turn 650 deg/s (dance spin), pose 6.4 m/s (a dash's la
   hips' frame), above the fastest steps, kicks and punches.
 
 Joins between two nearly equal frames pass every test; they are no jump to the eye either.
+
+A step can also be required to be abrupt: `min_ratio` times the median of the steps within
+RATIO_WINDOW frames either side. A join stands out from the motion around it, and a continuous
+motion does not, however fast; nor does a pose regressor's frame-to-frame jitter, whose every
+step is as large as the last (3 degrees of noise on every joint angle moves the hips of a
+Bandai clip at up to 25 m/s, from a root metres away). `simulate` uses this, with lower bounds
+(2 m/s, 300 deg/s, 3 m/s) and min_ratio 8, tuned on bandai-namco-1's train split joined end to
+end: they find 131 of its 137 joins (the rest move less than 3 cm) at any min_ratio from 5 to
+10 and no frame inside a clip; with 3 degrees of jitter (two seeds a clip) a min_ratio of 5
+cut 3 of 276 clips once, 6 cut 1, 7 and more none. synth keeps min_ratio = 0 (off).
 """
 
 from dataclasses import dataclass
@@ -31,10 +41,28 @@ class CutConfig:
     max_speed_m_s: float = 6.0  # hips' world position
     max_turn_deg_s: float = 1000.0  # hips' world rotation
     max_pose_speed_m_s: float = 7.0  # RMS over joints of the speed relative to the hips
+    min_ratio: float = 0.0  # and at least this many times its neighbours' median (0: off)
 
     def validate(self) -> None:
         if min(self.max_speed_m_s, self.max_turn_deg_s, self.max_pose_speed_m_s) <= 0:
             raise ConfigError("cuts: every bound must be positive")
+        if self.min_ratio < 0:
+            raise ConfigError(f"cuts.min_ratio must not be negative, got {self.min_ratio}")
+
+
+RATIO_WINDOW = 5  # frames either side whose steps an abrupt one is compared with
+
+
+def neighbour_ratio(step: np.ndarray, window: int = RATIO_WINDOW) -> np.ndarray:
+    """Each step over the median of the steps within `window` of it (itself left out)."""
+    n = len(step)
+    if n < 2:
+        return np.full(n, np.inf)
+    padded = np.concatenate([np.full(window, np.nan), step, np.full(window, np.nan)])
+    around = np.lib.stride_tricks.sliding_window_view(padded, 2 * window + 1).copy()
+    around[:, window] = np.nan
+    median = np.nanmedian(around, axis=1)
+    return step / np.maximum(median, 1e-9)
 
 
 def step_speeds(
@@ -77,11 +105,17 @@ def find_cuts(
 
         unit_cm = guess_unit_cm(motion.skeleton)
     speed, turn, pose = step_speeds(motion, hips_joint, unit_cm)
-    jumps = (
-        (speed > config.max_speed_m_s)
-        | (turn > config.max_turn_deg_s)
-        | (pose > config.max_pose_speed_m_s)
+    tests = (
+        (speed, config.max_speed_m_s),
+        (turn, config.max_turn_deg_s),
+        (pose, config.max_pose_speed_m_s),
     )
+    jumps = np.zeros(len(speed), bool)
+    for step, bound in tests:
+        fast = step > bound
+        if config.min_ratio > 0:
+            fast &= neighbour_ratio(step) >= config.min_ratio
+        jumps |= fast
     return np.flatnonzero(jumps).astype(np.int64) + 1
 
 

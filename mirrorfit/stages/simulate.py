@@ -21,6 +21,12 @@ from mirrorfit.skeleton.cuts import CutConfig, find_cuts, split_at
 from mirrorfit.skeleton.model import Motion
 
 
+# Lower bounds than synth's, but a step must stand out from its neighbours: a join of clips
+# does, a fast motion and a regressor's jitter do not (tuned on the train split's joins).
+def simulate_cuts() -> CutConfig:
+    return CutConfig(max_speed_m_s=2.0, max_turn_deg_s=300.0, max_pose_speed_m_s=3.0, min_ratio=8.0)
+
+
 @dataclass
 class RedrapeConfig:
     """Where the garment is draped afresh, and how."""
@@ -49,7 +55,8 @@ class SimulateConfig:
     arch: str = "auto"  # auto, cpu, cuda or vulkan
     cpu_threads: int = 0  # Taichi's CPU threads (0: its default)
     seed: int = 0  # nothing is random; kept for the record
-    cuts: CutConfig = field(default_factory=CutConfig)  # a frame step beyond these is a cut
+    # A frame step beyond one of these bounds, and abrupt (skeleton/cuts.py), is a cut.
+    cuts: CutConfig = field(default_factory=simulate_cuts)
     redrape: RedrapeConfig = field(default_factory=RedrapeConfig)
 
     def validate(self) -> None:
