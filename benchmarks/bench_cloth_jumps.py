@@ -88,7 +88,15 @@ def simulate(motion, garment, config, named_cuts=()):
 
     hips = check_skeleton(garment, motion.skeleton)["hips"]
     cuts = motion_cuts(motion, hips, config, list(named_cuts), "<motion>")
-    return drape(motion, garment, **config.drape_options(motion.fps), cuts=cuts)
+    t0 = time.perf_counter()
+
+    def progress(done: int, total: int | None, label: str) -> None:
+        if done % 500 == 0 or done == total:
+            rate = done / max(time.perf_counter() - t0, 1e-9)
+            print(f"  {done}/{total} frames simulated, {rate:.1f}/s", file=sys.stderr, flush=True)
+
+    options = config.drape_options(motion.fps)
+    return drape(motion, garment, **options, cuts=cuts, progress=progress)
 
 
 def measure(d, keep: np.ndarray):

@@ -87,3 +87,45 @@ def test_bandai_clips_have_no_cuts_inside_and_big_joins_are_found(mocap_dir):
         assert len(find_cuts(clip, hips)) == 0
     both = joined(clips[0], clips[1])  # the walk ends metres from where the dash starts
     assert find_cuts(both, hips).tolist() == [clips[0].n_frames]
+
+
+def _jittered(motion: Motion, degrees: float, seed: int) -> Motion:
+    names = [c for joint in motion.skeleton.channels for c in joint]
+    cols = [i for i, c in enumerate(names) if c.endswith("rotation")]
+    values = motion.values.copy()
+    values[:, cols] += np.random.default_rng(seed).normal(0.0, degrees, (len(values), len(cols)))
+    return Motion(motion.skeleton, values, motion.frame_time)
+
+
+def test_abrupt_steps_are_cuts_and_jitter_however_fast_is_not():
+    from mirrorfit.stages.simulate import SimulateConfig
+
+    abrupt = SimulateConfig().cuts  # lower bounds, but a step must stand out from its neighbours
+    assert abrupt.min_ratio > 0 and CutConfig().min_ratio == 0  # synth's test stays absolute
+    walk = generate("walk", 60, seed=1)
+    hips = hips_of(walk)
+    for seed in range(3):
+        noisy = _jittered(walk, 3.0, seed)
+        assert len(find_cuts(noisy, hips, config=abrupt)) == 0
+        # A restart of the jittery walk still stands out.
+        assert find_cuts(joined(noisy, noisy), hips, config=abrupt).tolist() == [60]
+    wave = generate("wave", 60, seed=1)  # standing in place
+    shifted = wave.values.copy()
+    shifted[30:, 0] += 10.0  # 10 cm sideways in one frame: below synth's bound, abrupt
+    small = Motion(wave.skeleton, shifted, wave.frame_time)
+    assert len(find_cuts(small, hips)) == 0
+    assert find_cuts(small, hips, config=abrupt).tolist() == [30]
+    for kind in ("walk", "wave", "babble"):  # continuous motion stays whole
+        motion = generate(kind, 120, seed=3)
+        assert len(find_cuts(motion, hips_of(motion), config=abrupt)) == 0, kind
+
+
+def test_report_joins_are_found_by_the_abrupt_test_alone(mocap_dir):
+    from mirrorfit.stages.simulate import SimulateConfig
+
+    names = ("walk_happy_001", "walk_happy_002", "run_proud_001", "bow_tired_001")
+    clips = [read_bvh(mocap_dir / f"dataset-1_{name}.bvh") for name in names]
+    hips = hips_of(clips[0])
+    both = joined(*clips)
+    joins = np.cumsum([c.n_frames for c in clips])[:-1].tolist()
+    assert find_cuts(both, hips, config=SimulateConfig().cuts).tolist() == joins
