@@ -61,11 +61,12 @@ def twice(files):
     return read_cloth(out), result.output
 
 
-def test_a_jump_is_found_as_synth_finds_it_and_reported(files, twice):
+def test_a_jump_is_found_by_the_shared_cut_test_and_reported(files, twice):
     cloth, output = twice
     motion = joined(generate("walk", PIECE, 0), generate("walk", PIECE, 0))
-    expected = find_cuts(motion, find_roles(motion.skeleton)["hips"]).tolist()
-    assert expected == [PIECE]
+    hips = find_roles(motion.skeleton)["hips"]
+    expected = find_cuts(motion, hips, config=SimulateConfig().cuts).tolist()
+    assert expected == [PIECE] == find_cuts(motion, hips).tolist()  # synth's bounds agree
     assert cloth["redrape_frames"].tolist() == expected
     assert cloth["config"]["redrape_frames"] == expected
     assert f"re-draped at 1 cut(s), frames {PIECE}" in output

@@ -14,20 +14,22 @@ hips 5.2 m/s (dash), hips turn 650 deg/s (dance spin), pose 6.4 m/s (a dash's la
 
 Joins between two nearly equal frames pass every test; they are no jump to the eye either.
 
-A step can also be required to be abrupt: `min_ratio` times the median of the steps within
-RATIO_WINDOW frames either side. A join stands out from the motion around it, and a continuous
-motion does not, however fast; nor does a pose regressor's frame-to-frame jitter, whose every
-step is as large as the last (3 degrees of noise on every joint angle moves the hips of a
-Bandai clip at up to 25 m/s, from a root metres away). `simulate` uses this, with lower bounds
-(2 m/s, 300 deg/s, 3 m/s) and min_ratio 8, tuned on bandai-namco-1's train split joined end to
-end: they find 131 of its 137 joins (the rest move less than 3 cm) at any min_ratio from 5 to
-10 and no frame inside a clip; with 3 degrees of jitter (two seeds a clip) a min_ratio of 5
-cut 3 of 276 clips once, 6 cut 1, 7 and more none. synth keeps min_ratio = 0 (off).
+A step can also be required to be abrupt (`min_ratio` > 0, `step_abruptness`): it strays from
+the mean of the steps before and after it `min_ratio` times as far as the steps around it
+stray from theirs. A join stands out from the motion around it; a continuous motion does not,
+however fast, and nor does a pose regressor's frame-to-frame jitter, whose every step strays
+as far as the last (3 degrees of noise on every joint angle moves the hips of a Bandai clip at
+up to 25 m/s, from a root metres away). `simulate` uses this with lower bounds (2 m/s,
+300 deg/s, 3 m/s) and min_ratio 20, tuned on bandai-namco-1's train split joined end to end:
+any min_ratio from 8 to 40 finds 131 of its 137 joins (the other six move less than 3 cm) and
+no step inside a clip; with 3 degrees of jitter (two seeds a clip, 276 clips) 8 and 10 cut two
+clips once, 15 and more none. synth keeps min_ratio = 0 (off).
 """
 
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from mirrorfit.errors import ConfigError
 from mirrorfit.skeleton.kinematics import forward_kinematics
@@ -41,7 +43,7 @@ class CutConfig:
     max_speed_m_s: float = 6.0  # hips' world position
     max_turn_deg_s: float = 1000.0  # hips' world rotation
     max_pose_speed_m_s: float = 7.0  # RMS over joints of the speed relative to the hips
-    min_ratio: float = 0.0  # and at least this many times its neighbours' median (0: off)
+    min_ratio: float = 0.0  # and at least this abrupt (step_abruptness; 0: off)
 
     def validate(self) -> None:
         if min(self.max_speed_m_s, self.max_turn_deg_s, self.max_pose_speed_m_s) <= 0:
@@ -50,19 +52,35 @@ class CutConfig:
             raise ConfigError(f"cuts.min_ratio must not be negative, got {self.min_ratio}")
 
 
-RATIO_WINDOW = 5  # frames either side whose steps an abrupt one is compared with
+RATIO_WINDOW = 5  # steps either side an abrupt one is compared with
 
 
-def neighbour_ratio(step: np.ndarray, window: int = RATIO_WINDOW) -> np.ndarray:
-    """Each step over the median of the steps within `window` of it (itself left out)."""
-    n = len(step)
-    if n < 2:
-        return np.full(n, np.inf)
-    padded = np.concatenate([np.full(window, np.nan), step, np.full(window, np.nan)])
+def _irregularity(steps: np.ndarray) -> np.ndarray:
+    """Per step (S, ..., 3): how far it strays from the mean of the steps before and after
+    it (the one there is at the ends); the RMS over any middle axes."""
+    if len(steps) < 2:
+        return np.zeros(len(steps))
+    before = np.concatenate([steps[1:2], steps[:-1]])
+    after = np.concatenate([steps[1:], steps[-2:-1]])
+    off = np.linalg.norm(steps - 0.5 * (before + after), axis=-1)
+    return np.sqrt(np.mean(off.reshape(len(steps), -1) ** 2, axis=1))
+
+
+def abruptness(irregular: np.ndarray, window: int = RATIO_WINDOW) -> np.ndarray:
+    """Each step's irregularity over the median of its neighbours' within `window` (itself and
+    the two next to it, which its own jump disturbs, left out); 0 where a neighbour's is
+    larger."""
+    n = len(irregular)
+    padded = np.concatenate([np.full(window, np.nan), irregular, np.full(window, np.nan)])
     around = np.lib.stride_tricks.sliding_window_view(padded, 2 * window + 1).copy()
-    around[:, window] = np.nan
-    median = np.nanmedian(around, axis=1)
-    return step / np.maximum(median, 1e-9)
+    around[:, window - 1 : window + 2] = np.nan
+    with np.errstate(all="ignore"):
+        median = np.nanmedian(around, axis=1) if n else np.zeros(0)
+    ratio = irregular / np.maximum(np.nan_to_num(median, nan=0.0), 1e-9)
+    # A jump disturbs the steps next to it by half as much: only the peak counts.
+    side = np.concatenate([[-np.inf], irregular, [-np.inf]])
+    peak = (irregular >= side[:-2]) & (irregular >= side[2:])
+    return np.where(peak, ratio, 0.0)
 
 
 def step_speeds(
@@ -90,6 +108,27 @@ def step_speeds(
     return speed, turn, pose
 
 
+def step_abruptness(
+    motion: Motion, hips: int, unit_cm: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per step i -> i + 1: the abruptness (see `abruptness`) of the hips' displacement, of the
+    hips' turn and of the pose (joints relative to the hips). A steady motion, however fast,
+    changes its step little from one frame to the next; a jump stands out from its neighbours,
+    jitter does not (its every step strays as far)."""
+    n = motion.n_frames
+    if n < 2:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    pos, rot = forward_kinematics(motion.skeleton, motion.values)
+    pos = pos * (unit_cm / 100.0)
+    hips_pos, hips_rot = pos[:, hips], rot[:, hips]
+    move = np.diff(hips_pos, axis=0)
+    between = np.einsum("fab,fcb->fac", hips_rot[1:], hips_rot[:-1])  # world turn per step
+    turn = Rotation.from_matrix(between).as_rotvec()
+    relative = np.einsum("fba,fjb->fja", hips_rot, pos - hips_pos[:, None])
+    pose = np.diff(relative, axis=0)
+    return tuple(abruptness(_irregularity(x)) for x in (move, turn, pose))
+
+
 def find_cuts(
     motion: Motion, hips_joint: int, unit_cm: float | None = None, config: CutConfig | None = None
 ) -> np.ndarray:
@@ -111,10 +150,11 @@ def find_cuts(
         (pose, config.max_pose_speed_m_s),
     )
     jumps = np.zeros(len(speed), bool)
-    for step, bound in tests:
+    abrupt = step_abruptness(motion, hips_joint, unit_cm) if config.min_ratio > 0 else None
+    for k, (step, bound) in enumerate(tests):
         fast = step > bound
-        if config.min_ratio > 0:
-            fast &= neighbour_ratio(step) >= config.min_ratio
+        if abrupt is not None:
+            fast &= abrupt[k] >= config.min_ratio
         jumps |= fast
     return np.flatnonzero(jumps).astype(np.int64) + 1
 

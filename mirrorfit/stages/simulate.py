@@ -24,7 +24,9 @@ from mirrorfit.skeleton.model import Motion
 # Lower bounds than synth's, but a step must stand out from its neighbours: a join of clips
 # does, a fast motion and a regressor's jitter do not (tuned on the train split's joins).
 def simulate_cuts() -> CutConfig:
-    return CutConfig(max_speed_m_s=2.0, max_turn_deg_s=300.0, max_pose_speed_m_s=3.0, min_ratio=8.0)
+    return CutConfig(
+        max_speed_m_s=2.0, max_turn_deg_s=300.0, max_pose_speed_m_s=3.0, min_ratio=20.0
+    )
 
 
 @dataclass
