@@ -80,14 +80,35 @@ def jittered(motion, degrees: float, seed: int):
     return Motion(motion.skeleton, values, motion.frame_time)
 
 
-def simulate(motion, garment, config, named_cuts=()):
-    """The stage's path without files: cuts found (and named), then the drape."""
+def simulate(motion, garment, config, named_cuts=(), group=None):
+    """The stage's path without files: cuts found (and named), then the drape.
+
+    group (start, stop): simulate only those frames, which begin at a cut. A re-drape leaves
+    nothing of the past in the solver, so they come out bit for bit as in the whole run
+    (same body, built from the whole motion's first frame; the cut's short lead-in first).
+    """
+    from mirrorfit.body import BodyConfig, build_body
     from mirrorfit.cloth.drape import drape
     from mirrorfit.cloth.garments import check_skeleton
     from mirrorfit.stages.simulate import motion_cuts
 
     hips = check_skeleton(garment, motion.skeleton)["hips"]
     cuts = motion_cuts(motion, hips, config, list(named_cuts), "<motion>")
+    options = config.drape_options(motion.fps)
+    if group is not None:
+        start, stop = group
+        assert start == 0 or start in cuts, "a group starts at a cut"
+        body = build_body(
+            motion.skeleton,
+            BodyConfig(roles=dict(garment.roles)),
+            reference_values=motion.values[0],
+        )
+        cuts = [c - start for c in cuts if start < c < stop]
+        if start > 0:
+            options["lead_in_frames"] = options["redrape_lead_in_frames"]
+            options["settle_frames"] = options["redrape_settle_frames"]
+        motion = motion.slice(start, stop)
+        options["body"] = body
     t0 = time.perf_counter()
 
     def progress(done: int, total: int | None, label: str) -> None:
@@ -95,7 +116,6 @@ def simulate(motion, garment, config, named_cuts=()):
             rate = done / max(time.perf_counter() - t0, 1e-9)
             print(f"  {done}/{total} frames simulated, {rate:.1f}/s", file=sys.stderr, flush=True)
 
-    options = config.drape_options(motion.fps)
     return drape(motion, garment, **options, cuts=cuts, progress=progress)
 
 
@@ -108,6 +128,32 @@ def measure(d, keep: np.ndarray):
     positions = render.positions(d.proxy_positions[keep].astype(np.float64))
     pose = (d.frame_world_pos[keep] * g.unit_m, d.frame_world_rot[keep])
     return drape_stats(positions, render.faces, render.positions(g.mesh.rest), g.capsules, *pose)
+
+
+def combine(paths: list[Path]) -> int:
+    """The verdict over the groups of one joined run (their --json files)."""
+    from types import SimpleNamespace
+
+    rows = [json.loads(p.read_text())["rows"][0] for p in paths]
+
+    def merged(parts: list[dict]):
+        frames = sum(r["frames"] for r in parts)
+        return SimpleNamespace(
+            frames=frames,
+            finite=all(r["finite"] for r in parts),
+            max_strain=max(r["max_strain"] for r in parts),
+            frames_strain_ok=sum(r["frames"] * r["frames_strain_ok"] for r in parts) / frames,
+            worst_penetrating_fraction=max(r["worst_penetrating_fraction"] for r in parts),
+            max_depth_m=max(r["max_depth_m"] for r in parts),
+            max_distance_m=max(r["max_distance_m"] for r in parts),
+        )
+
+    stats = merged(rows)
+    print(HEADER)
+    print(line(f"joined ({len(rows)} groups), after cuts", stats))
+    print(line("joined, < 1 s after cuts", merged([r["after_cuts"] for r in rows])))
+    print(f"all: bounds {'hold' if verdict(stats) else 'FAIL'}")
+    return 0 if verdict(stats) else 1
 
 
 def verdict(stats) -> bool:
@@ -150,6 +196,13 @@ def main(argv=None) -> int:
     parser.add_argument("--rig", default="cc", choices=("cc", "mixamo"))
     parser.add_argument("--config", default="{}", help="stage config overrides as JSON")
     parser.add_argument("--no-cuts", action="store_true", help="joined: name no cuts")
+    parser.add_argument(
+        "--group",
+        default=None,
+        help="joined: K/N simulates the K-th of N runs of whole clips (from a cut: bit for bit "
+        "as in the whole run); --combine merges their --json files",
+    )
+    parser.add_argument("--combine", nargs="*", type=Path, help="joined: merge group JSON files")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
 
@@ -167,12 +220,24 @@ def main(argv=None) -> int:
     print(HEADER, flush=True)
     rows, ok = [], True
     t0 = time.perf_counter()
+    if args.case == "joined" and args.combine:
+        return combine(args.combine)
     if args.case == "joined":
-        motion, joins = join([read_clip(n, args.frames) for n in names], names)
-        d = simulate(motion, garment, config, [] if args.no_cuts else joins)
+        clips = [read_clip(n, args.frames) for n in names]
+        motion, joins = join(clips, names)
+        group, first = None, 0
+        if args.group:
+            k, n_groups = (int(x) for x in args.group.split("/"))
+            bounds = np.r_[0, np.cumsum([c.n_frames for c in clips])]
+            edges = np.linspace(0, len(clips), n_groups + 1).round().astype(int)
+            group = (int(bounds[edges[k - 1]]), int(bounds[edges[k]]))
+            first = group[0]
+        d = simulate(motion, garment, config, [] if args.no_cuts else joins, group)
         n = len(d.proxy_positions)
         settling = np.zeros(n, bool)
-        for c in sorted(set(joins) | set(d.redrape_frames.tolist())):
+        for c in sorted(
+            set(j - first for j in joins if j >= first) | set(d.redrape_frames.tolist())
+        ):
             settling[c : c + round(args.after * motion.fps)] = True
         stats = measure(d, ~settling)
         found = sorted(set(d.redrape_frames.tolist()))
