@@ -161,3 +161,15 @@ def test_config_file_holds_the_defaults():
     data = tomllib.loads((ROOT / "configs" / "simulate.toml").read_text())
     assert to_dict(from_dict(SimulateConfig, data)) == to_dict(SimulateConfig())
     assert {"cuts", "redrape"} <= set(data)
+
+
+def test_at_another_frame_rate_each_piece_is_resampled_alone_and_the_cut_follows():
+    from mirrorfit.stages.simulate import resample_pieces
+
+    walk = generate("walk", 31, 0)  # 1 s at 30 fps
+    both = joined(walk, walk)
+    resampled, cuts = resample_pieces(both, [31], 10.0)
+    assert cuts == [11] and resampled.n_frames == 22  # 11 frames a second, each piece
+    # No frame blends the end of one piece with the start of the next.
+    np.testing.assert_allclose(resampled.values[11], walk.values[0], atol=1e-6)
+    np.testing.assert_allclose(resampled.values[10], walk.values[30], atol=1e-6)
