@@ -240,7 +240,7 @@ def main(argv=None) -> int:
         ):
             settling[c : c + round(args.after * motion.fps)] = True
         stats = measure(d, ~settling)
-        found = sorted(set(d.redrape_frames.tolist()))
+        found = sorted(set((d.redrape_frames + first).tolist()))  # frames of the whole motion
         extra = (
             f"{len(joins)} joins, re-draped at {len(found)} frames, "
             f"{len(set(found) - set(joins))} of them within clips; "
