@@ -83,10 +83,8 @@ class BoardRenderer:
         self.scene_prog = ctx.program(
             vertex_shader=shaders.FULLSCREEN_VERTEX, fragment_shader=shaders.SCENE_FRAGMENT
         )
-        self.object_prog = ctx.program(
-            vertex_shader=shaders.OBJECT_VERTEX, fragment_shader=shaders.OBJECT_FRAGMENT
-        )
-        self.programs = (self.board_prog, self.scene_prog, self.object_prog)
+        self.objects = MovingObjects(ctx, (w, h))
+        self.programs = (self.board_prog, self.scene_prog, self.objects.program)
         for prog in self.programs:
             prog["u_seed"].value = int(seed) & 0xFFFFFFFF
 
@@ -95,7 +93,6 @@ class BoardRenderer:
         self.board_vbo = ctx.buffer(quad.tobytes())
         self.board_vao = ctx.vertex_array(self.board_prog, [(self.board_vbo, "2f", "in_xy")])
         self.scene_vao = ctx.vertex_array(self.scene_prog, [])
-        self.objects = MovingObjects(ctx, self.object_prog, (w, h))
         backdrop = np.asarray(backdrop, dtype=np.uint8)
         if backdrop.shape != (h, w, 3):
             raise ValueError(f"backdrop must be {(h, w, 3)}, got {backdrop.shape}")
@@ -167,7 +164,8 @@ class BoardRenderer:
             self.scene_vao,
             self.board_vbo,
             self.scene_tex,
-            *self.programs,
+            self.board_prog,
+            self.scene_prog,
         ):
             obj.release()
 

@@ -7,19 +7,25 @@ the buffer, the upload and the blend state live here once.
 import moderngl
 import numpy as np
 
+from mirrorfit.render import shaders
+
 OBJECT_FIELDS = 12  # per moving object: geom (4), colour + shape (4), pattern colour + pitch (4)
 
 
 class MovingObjects:
-    """Instanced object quads for `program` (shaders.OBJECT_VERTEX / OBJECT_FRAGMENT)."""
+    """Instanced object quads with their own program (shaders.OBJECT_VERTEX / OBJECT_FRAGMENT);
+    the owner sets the look uniforms it shares with its other programs on `program`."""
 
-    def __init__(self, ctx: moderngl.Context, program: moderngl.Program, size: tuple[int, int]):
+    def __init__(self, ctx: moderngl.Context, size: tuple[int, int]):
         self.ctx = ctx
+        self.program = ctx.program(
+            vertex_shader=shaders.OBJECT_VERTEX, fragment_shader=shaders.OBJECT_FRAGMENT
+        )
         self.vbo = ctx.buffer(reserve=4 * OBJECT_FIELDS * 64, dynamic=True)
         self.vao = ctx.vertex_array(
-            program, [(self.vbo, "4f 4f 4f/i", "in_geom", "in_color", "in_extra")]
+            self.program, [(self.vbo, "4f 4f 4f/i", "in_geom", "in_color", "in_extra")]
         )
-        program["u_size"].value = (float(size[0]), float(size[1]))
+        self.program["u_size"].value = (float(size[0]), float(size[1]))
 
     def upload(self, objects: np.ndarray | None) -> int:
         """Writes this frame's (N, OBJECT_FIELDS) objects; returns N."""
@@ -50,3 +56,4 @@ class MovingObjects:
     def release(self) -> None:
         self.vao.release()
         self.vbo.release()
+        self.program.release()

@@ -148,10 +148,8 @@ class SuitRenderer:
         self.scene_prog = ctx.program(
             vertex_shader=shaders.FULLSCREEN_VERTEX, fragment_shader=shaders.SCENE_FRAGMENT
         )
-        self.object_prog = ctx.program(
-            vertex_shader=shaders.OBJECT_VERTEX, fragment_shader=shaders.OBJECT_FRAGMENT
-        )
-        self.programs = (self.body_prog, self.scene_prog, self.object_prog)
+        self.objects = MovingObjects(ctx, (w, h))
+        self.programs = (self.body_prog, self.scene_prog, self.objects.program)
         for prog in self.programs:
             prog["u_seed"].value = int(seed) & 0xFFFFFFFF
 
@@ -173,7 +171,6 @@ class SuitRenderer:
             ],
         )
         self.scene_vao = ctx.vertex_array(self.scene_prog, [])
-        self.objects = MovingObjects(ctx, self.object_prog, (w, h))
 
         self.skin_tex = ctx.texture((4, self.n_influences), 4, dtype="f4")
         self.skin_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
@@ -352,7 +349,8 @@ class SuitRenderer:
         vaos = (self.body_vao, self.scene_vao)
         buffers = (self.body_vbo,)
         textures = (self.skin_tex, self.layout_tex, self.scene_tex)
-        for obj in (*fbos, *attachments, *vaos, *buffers, *textures, *self.programs):
+        programs = (self.body_prog, self.scene_prog)
+        for obj in (*fbos, *attachments, *vaos, *buffers, *textures, *programs):
             obj.release()
 
     def __enter__(self) -> "SuitRenderer":
