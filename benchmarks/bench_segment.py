@@ -63,7 +63,8 @@ def mirrorfit(*args, measure: bool = False, tree: Path = ROOT):
         if status != 0:
             sys.exit(f"failed: {' '.join(cmd)}\n{err}")
         return wall, peak, cpu, err
-    result = subprocess.run(cmd, env=ENV, cwd=ROOT, capture_output=True, text=True)
+    env = {**ENV, "PYTHONPATH": str(tree)}
+    result = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
     if result.returncode != 0:
         sys.exit(f"failed: {' '.join(cmd)}\n{result.stderr}")
     return result.stderr
@@ -91,7 +92,7 @@ def render(cache: Path, motion: str, seed: int, size: str, frames: int) -> Path:
     return out
 
 
-def train(cache: Path, clip: Path, tag: str = "") -> Path:
+def train(cache: Path, clip: Path, tag: str = "", tree: Path = ROOT) -> Path:
     model = cache / f"model_{clip.name}{tag}.npz"
     if not model.exists():
         masks = cache / f"drawn_{clip.name}"
@@ -99,7 +100,7 @@ def train(cache: Path, clip: Path, tag: str = "") -> Path:
         for i in range(20):  # what a user draws: 20 successive masks
             shutil.copy(clip / "masks" / f"{i:06d}.png", masks)
         mirrorfit("train-seg", "--video", clip / "video.mp4", "--masks", masks, "--out", model,
-                  "--quiet")  # fmt: skip
+                  "--quiet", tree=tree)  # fmt: skip
     return model
 
 
@@ -252,6 +253,7 @@ def main() -> int:
                                                "fill_holes_max_area": 0.0}  # fmt: skip
         variants["without the prior"] = {"use_prior": False}
         variants["without the shape prior"] = {"shape_weight": 0.0}
+        variants["without the room's background image"] = {"background_weight": 0.0}
         variants["coarse solve over the whole frame"] = {"search_margin_px": 0}
         variants["without the edge snap"] = {"edge_snap_px": 0}
         variants["no full-resolution cut (edge snap only)"] = {"band_px": [3, 0]}
@@ -280,18 +282,19 @@ def main() -> int:
         print()
     if "speed" in parts:
         print("## Speed: the whole `segment` command on B")
-        trees = [("this tree", ROOT)]
-        if args.baseline:
-            trees.append(("baseline", args.baseline.resolve()))
+        trees = [("this tree", ROOT, model)]
+        if args.baseline:  # its own model: an older checkout may not read this one's
+            base = args.baseline.resolve()
+            trees.append(("baseline", base, train(cache, clip_a, "_baseline", tree=base)))
         frames = n_frames(clip_b)
-        runs: dict = {name: [] for name, _ in trees}
+        runs: dict = {name: [] for name, _, _ in trees}
         for _ in range(args.speed_repeat):
-            for name, tree in trees:  # interleaved: both see the same load
+            for name, tree, tree_model in trees:  # interleaved: both see the same load
                 out = cache / "pred" / "speed"
                 shutil.rmtree(out, ignore_errors=True)
                 wall, peak, cpu, err = mirrorfit(
-                    "segment", "--video", clip_b / "video.mp4", "--model", model, "--out", out,
-                    "--quiet", "--timings", measure=True, tree=tree,
+                    "segment", "--video", clip_b / "video.mp4", "--model", tree_model,
+                    "--out", out, "--quiet", "--timings", measure=True, tree=tree,
                 )  # fmt: skip
                 timings = json.loads(err.strip().splitlines()[-1])
                 runs[name].append({
@@ -300,7 +303,7 @@ def main() -> int:
                     "solver_frames_per_s": timings["frames_per_second"],
                     "ms_per_frame": timings["ms"], "load_average": os.getloadavg()[0],
                 })  # fmt: skip
-        for name, _ in trees:
+        for name, _, _ in trees:
             rs = runs[name]
 
             def mean(key, rs=rs):

@@ -37,5 +37,12 @@ def command(video, model, out, frames, timings, seed, config_path, quiet, debug)
         parts = {k: round(1000 * v, 2) for k, v in report.parts.items() if "nodes" not in k}
         parts["nodes"] = {k: round(v) for k, v in report.parts.items() if "nodes" in k}
         click.echo(
-            json.dumps({"frames_per_second": report.frames_per_second, "ms": parts}), err=True
+            json.dumps(
+                {
+                    "frames_per_second": report.frames_per_second,
+                    "background_frames": report.background_frames,
+                    "ms": parts,
+                }
+            ),
+            err=True,
         )

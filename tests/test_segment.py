@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from cli.main import main
 from mirrorfit.config import from_dict
 from mirrorfit.io.bvh import write_bvh
-from mirrorfit.io.video import VideoWriter, read_frames
+from mirrorfit.io.video import VideoWriter, count_frames, read_frames
 from mirrorfit.segment.config import SegmentConfig, TablesConfig
 from mirrorfit.segment.model import load_model
 from mirrorfit.segment.segmenter import Segmenter
@@ -336,7 +336,98 @@ def test_the_command_writes_what_the_segmenter_gives_frame_by_frame(clip, model,
     assert result.exit_code == 0, result.output
     loaded = load_model(model)
     cfg = SegmentConfig(scales=(4, 1), band_px=(4,))
-    segmenter = Segmenter(loaded.tables, loaded.config, cfg)
+    segmenter = Segmenter(loaded.tables, loaded.config, cfg, loaded.backgrounds)
     for index, frame in zip(range(12), rgb_frames(clip / "video.mp4"), strict=False):
         written = cv2.imread(str(out / f"{index:06d}.png"), cv2.IMREAD_GRAYSCALE)
         assert np.array_equal(written > 0, segmenter(frame) > 0), index
+
+
+def _room_frames(frames: range, board_x: int, wall=(110, 110, 110)):
+    """A checked 'person' drifting right over a noisy wall of colour `wall` beside a static
+    board in the same colours at columns board_x.. (no board: None)."""
+    rng = np.random.default_rng(1)
+    yy, xx = np.mgrid[0:192, 0:256]
+    checker = np.where(((yy // 6 + xx // 6) % 2)[..., None] == 0, [200, 40, 40], [40, 160, 40])
+    for i in frames:
+        frame = rng.normal(wall, 4, (192, 256, 3)).clip(0, 255)
+        if board_x is not None:
+            frame[50:150, board_x : board_x + 70] = checker[50:150, board_x : board_x + 70]
+        mask = np.zeros((192, 256), np.uint8)
+        x0 = 60 + 2 * i
+        mask[40:170, x0 : x0 + 40] = 1
+        frame[mask > 0] = checker[mask > 0]
+        yield frame.astype(np.uint8), mask
+
+
+def test_the_rooms_background_keeps_a_static_suit_coloured_board_out():
+    train = list(_room_frames(range(12), board_x=132))
+    tables = SegmentationTables(scales=(1, 4)).fit([f for f, _ in train], [m for _, m in train])
+    assert 4 in tables.backgrounds_ and 1 not in tables.backgrounds_
+    run = list(_room_frames(range(12, 16), board_x=132))  # the person nears the board
+
+    def board_pixels(**config) -> tuple[list[int], int]:
+        cfg = SegmentConfig(scales=(4, 1), band_px=(3,), shape_weight=0.0, **config)
+        segmenter = Segmenter(tables.tables_, tables.config(), cfg, tables.backgrounds_)
+        wrong = [int((segmenter(f) & ~m.astype(bool)).sum()) for f, m in run]
+        return wrong, segmenter.background_used
+
+    without, used_without = board_pixels(background_weight=0.0)
+    with_room, used = board_pixels()
+    assert used_without == 0 and used == len(run)
+    # The board's checks look like the suit's (colour and texture): it becomes the person.
+    assert min(without) > 70 * 100 / 2, without
+    # The room's image knows it from the masked frames.
+    assert max(with_room) < 300, with_room
+
+
+def test_another_rooms_background_is_not_used():
+    train = list(_room_frames(range(12), board_x=132))
+    tables = SegmentationTables(scales=(1, 4)).fit([f for f, _ in train], [m for _, m in train])
+    other = [f for f, _ in _room_frames(range(12, 17), board_x=20, wall=(60, 80, 120))]
+    cfg = SegmentConfig(scales=(4, 1), band_px=(3,))
+    with_room = Segmenter(tables.tables_, tables.config(), cfg, tables.backgrounds_)
+    plain = Segmenter(tables.tables_, tables.config(), cfg)
+    for frame in other:
+        assert np.array_equal(with_room(frame), plain(frame))
+    assert with_room.background_used == 0
+
+
+def test_a_version_1_model_without_a_background_still_loads(model, tmp_path):
+    with np.load(model, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files if "background" not in k}
+    arrays["format_version"] = np.array(1)
+    old = tmp_path / "v1.npz"
+    np.savez(old, **arrays)
+    loaded = load_model(old)
+    assert loaded.backgrounds == {} and sorted(loaded.tables) == sorted(load_model(model).tables)
+
+
+def test_count_frames_agrees_with_decoding(clip):
+    assert count_frames(clip / "video.mp4") == sum(1 for _ in read_frames(clip / "video.mp4"))
+
+
+def test_a_band_cut_equals_the_whole_image_cut_with_the_rest_held(connectivity=4):
+    # The band graph folds the pairs with fixed pixels into unaries (and touches the image
+    # border): it must give the labels of one cut over every pixel where the pixels
+    # outside the band are held at their labels by huge unaries.
+    from mirrorfit.segment.energy import LevelTables, solve
+    from mirrorfit.segment.features import FrameFeatures, Quantiser
+
+    frames = list(_checker_frames(6))
+    tables = SegmentationTables(scales=(1,)).fit([f for f, _ in frames], [m for _, m in frames])
+    cfg = SegmentConfig(scales=(1,), band_px=(), connectivity=connectivity)
+    level = LevelTables.build(tables.tables_[1], cfg)
+    rng = np.random.default_rng(3)
+    frame = frames[2][0]
+    feats = FrameFeatures(frame, Quantiser(tables.config()))
+    fixed = np.zeros(frame.shape[:2], np.uint8)
+    fixed[40:170, 60:100] = 1
+    nodes = cv2.dilate(fixed, np.ones((7, 7), np.uint8)) != cv2.erode(fixed, np.ones((7, 7)))
+    nodes[:, :2] = nodes[-3:, :] = True  # the image border too
+    cost = rng.normal(0, 2, int(nodes.sum())).astype(np.float32)
+    band = solve(level, feats, nodes, fixed, cost, connectivity)
+    held = np.where(fixed > 0, -1e6, 1e6).astype(np.float32)
+    held[nodes] = cost
+    whole = solve(level, feats, np.ones_like(nodes), fixed, held.ravel(), connectivity)
+    assert np.array_equal(band, whole)
+    assert np.array_equal(band[~nodes], fixed[~nodes]) and not np.array_equal(band, fixed)

@@ -10,6 +10,8 @@ skips two full-frame colour conversions and moves half the bytes through the pip
 """
 
 import os
+import re
+import subprocess
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -185,6 +187,30 @@ def video_fps(source: str | Path) -> float | None:
     except (OSError, RuntimeError, StopIteration) as exc:
         raise InputError(source, f"not a readable video ({exc})") from None
     return float(meta.get("fps") or 0.0) or None
+
+
+_FRAME_COUNT = re.compile(rb"frame=\s*(\d+)")
+
+
+def count_frames(source: str | Path) -> int:
+    """The number of frames of a video file, by counting its video packets (ffmpeg's stream
+    copy: nothing is decoded, so it takes milliseconds where imageio-ffmpeg's count, which
+    decodes every frame, costs a whole decoding pass)."""
+    source = Path(source)
+    if not source.is_file():
+        raise InputError(source, "no such video file or frame folder")
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-i", str(source), "-map", "0:v:0"]
+    cmd += ["-c", "copy", "-f", "null", "-"]
+    result = subprocess.run(cmd, capture_output=True)
+    counts = _FRAME_COUNT.findall(result.stderr)
+    if result.returncode != 0 or not counts:
+        lines = result.stderr.decode(errors="replace").strip().splitlines()
+        reason = lines[-1] if lines else "ffmpeg failed"
+        raise InputError(source, f"not a readable video ({reason})")
+    n_frames = int(counts[-1])
+    if n_frames < 1:
+        raise InputError(source, "the video has no frames")
+    return n_frames
 
 
 @dataclass

@@ -77,6 +77,16 @@ class SegmentConfig:
     # silhouette gain shape_inside_weight nats per shape_scale_px (0: off).
     shape_inside_weight: float = 0.0
     shape_inside_margin_px: float = 12.0
+    # Background model (train-seg's image of the room at the coarse scale, from the masked
+    # frames): a coarse pixel within background_tolerance gray levels of it (after the
+    # frame's global gain) costs a person label up to background_weight nats; one that
+    # differs by more than twice that gains background_differ_weight nats towards person.
+    # Used only in frames where at least background_min_match of the known pixels away
+    # from the person match (the same room; 0 weight: off).
+    background_weight: float = 8.0
+    background_differ_weight: float = 0.0
+    background_tolerance: float = 10.0
+    background_min_match: float = 0.5
     # Solve every pixel at 1/scales[0], then only a band around the boundary at each finer
     # scale; the last must be 1 (full resolution). [1]: one full-resolution solve.
     scales: tuple[int, ...] = (8, 2, 1)
@@ -100,7 +110,13 @@ class SegmentConfig:
     connectivity: int = 4  # 4 or 8 neighbours in the graph
     largest_component: bool = True  # keep only the largest foreground component
     fill_holes_max_area: float = 0.0005  # fill background holes up to this share of the image
-    writer_threads: int = 2  # PNG writers beside the solver
+    # PNG writers beside the solver: one keeps up (a few ms a mask), more only contend for
+    # the interpreter's lock with the solver.
+    writer_threads: int = 1
+    # OpenCV's own threads while segmenting: 1 (the decoder, ffmpeg and the writer already
+    # fill the other core; its thread pool's hand-offs cost more than they gain), 0: its
+    # default.
+    opencv_threads: int = 1
     queue_frames: int = 4  # decoded frames waiting for the solver
 
     def validate(self) -> None:
@@ -130,6 +146,13 @@ class SegmentConfig:
                 "shape_inside_margin_px must not be negative, "
                 "shape_scale_px must be positive"
             )
+        if min(self.background_weight, self.background_differ_weight) < 0 or not (
+            self.background_tolerance > 0 and 0 <= self.background_min_match <= 1
+        ):
+            raise ConfigError(
+                "segment.background_weight and background_differ_weight must not be negative,"
+                " background_tolerance must be positive, background_min_match within 0..1"
+            )
         if self.search_margin_px < 0:
             raise ConfigError("segment.search_margin_px must not be negative")
         if not 0 <= self.edge_snap_px <= 16 or not 1 <= self.edge_snap_window <= 16:
@@ -142,6 +165,8 @@ class SegmentConfig:
             raise ConfigError("segment.connectivity must be 4 or 8")
         if not 0 <= self.fill_holes_max_area <= 1:
             raise ConfigError("segment.fill_holes_max_area must be within 0..1")
+        if not 0 <= self.opencv_threads <= 64:
+            raise ConfigError("segment.opencv_threads must be within 0..64")
         if not 1 <= self.writer_threads <= 16 or not 1 <= self.queue_frames <= 64:
             raise ConfigError("segment.writer_threads and queue_frames must be within 1..16/64")
 

@@ -16,6 +16,9 @@ import numpy as np
 from mirrorfit.segment.config import SegmentConfig
 from mirrorfit.segment.features import DIRECTIONS, FrameFeatures
 
+# A band pixel's category in `solve`: its fixed label (0, 1), a node, or outside the image.
+_NODE, _OUTSIDE = 2, 3
+
 
 @dataclass
 class LevelTables:
@@ -32,6 +35,22 @@ class LevelTables:
     fixed_q: np.ndarray  # (2, n_diff) p's F - B when q is fixed to label [l_q]
     fixed_p: np.ndarray  # (2, n_diff) q's F - B when p is fixed to label [l_p]
     use: dict
+
+    def pair_tables(self, dy: int, dx: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Lookups of the pairs in direction (dy, dx), by [category * n_diff + bin]: the
+        unary on node p from its neighbour q = p + (dy, dx), the unary on node q from its
+        neighbour p, and the edge weight; diagonal pairs count 1 / sqrt(2)."""
+        key = (dy, dx)
+        if key not in self._pairs:
+            scale = np.float32(1.0 if dy == 0 or dx == 0 else 1.0 / np.sqrt(2.0))
+            zero = np.zeros_like(self.edge)
+            to_p = np.concatenate([self.fixed_q[0], self.fixed_q[1], self.edge_p, zero])
+            to_q = np.concatenate([self.fixed_p[0], self.fixed_p[1], self.edge_q, zero])
+            self._pairs[key] = (scale * to_p, scale * to_q, scale * self.edge)
+        return self._pairs[key]
+
+    def __post_init__(self) -> None:
+        self._pairs: dict = {}
 
     @classmethod
     def build(cls, tables: dict, config: SegmentConfig) -> "LevelTables":
@@ -106,68 +125,56 @@ def solve(
     h, w = nodes.shape
     if nodes.all():
         return _solve_grid(lt, feats, cost.reshape(h, w), connectivity, seconds)
-    pix = np.flatnonzero(nodes)
-    n = len(pix)
     labels = fixed.copy()
+    n = int(np.count_nonzero(nodes))
     if n == 0:
         return labels
-    index = np.full(h * w, -1, np.int32)
+    # Everything in the coordinates of the image padded by one pixel all round, so that
+    # every neighbour of a node is an index into it (the padding: "outside").
+    wp = w + 2
+    category = np.full((h + 2, wp), _OUTSIDE, np.uint8)
+    category[1:-1, 1:-1] = fixed  # 0, 1: a fixed label
+    category[1:-1, 1:-1][nodes] = _NODE
+    category = category.ravel()
+    pix = np.flatnonzero(category == _NODE)
+    index = np.zeros(len(category), np.int32)
     index[pix] = np.arange(n, dtype=np.int32)
-    ys, xs = np.divmod(pix, w)
-    hue, sat, gray = feats.hue.ravel(), feats.sat.ravel(), feats.gray.ravel()
-    fixed_flat = fixed.ravel()
     cost = cost.astype(np.float64)
     edges_i, edges_j, edges_w = [], [], []
-    # Unary contributions of the pairwise terms, summed by one bincount at the end.
-    to_node, amount = [], []
-    for dy, dx in DIRECTIONS[: 2 if connectivity == 4 else 4] if lt.use["N"] else ():
-        scale = 1.0 if dy == 0 or dx == 0 else 1.0 / np.sqrt(2.0)
-        # Node p and its neighbour q = p + (dy, dx).
-        ok = (ys + dy < h) & (xs + dx >= 0) & (xs + dx < w)
-        p = pix[ok]
-        q = p + dy * w + dx
-        diff = feats.q.difference(hue[p], sat[p], gray[p], hue[q], sat[q], gray[q])
-        ip, jq = index[p], index[q]
-        both = jq >= 0
-        alone = ~both
-        d_both = diff[both]
-        weight = lt.edge[d_both]
-        cut = weight > 0  # a zero edge changes nothing: leave it out of the graph
-        edges_i.append(ip[both][cut])
-        edges_j.append(jq[both][cut])
-        edges_w.append(scale * weight[cut])
-        to_node += [ip[both], jq[both], ip[alone]]
-        amount += [
-            scale * lt.edge_p[d_both],
-            scale * lt.edge_q[d_both],
-            scale * lt.fixed_q[fixed_flat[q[alone]], diff[alone]],
-        ]
-        # Node q whose neighbour p = q - (dy, dx) is fixed.
-        ok = (ys - dy >= 0) & (xs - dx >= 0) & (xs - dx < w)
-        q = pix[ok]
-        p = q - dy * w - dx
-        lone = index[p] < 0
-        q, p = q[lone], p[lone]
-        diff = feats.q.difference(hue[p], sat[p], gray[p], hue[q], sat[q], gray[q])
-        to_node.append(index[q])
-        amount.append(scale * lt.fixed_p[fixed_flat[p], diff])
-    if to_node:
-        cost += np.bincount(np.concatenate(to_node), np.concatenate(amount), minlength=n)
+    if lt.use["N"]:
+        packed = feats.q.pack(feats.hue, feats.sat, feats.gray, pad=1)
+        for dy, dx in DIRECTIONS[: 2 if connectivity == 4 else 4]:
+            to_p, to_q, edge = lt.pair_tables(dy, dx)
+            offset = dy * wp + dx
+            # Each node p and its neighbour q = p + offset: the pair's unaries on p.
+            q = pix + offset
+            d_pq = feats.q.difference_packed(packed, pix, q)
+            c_q = category[q]
+            cost += to_p[c_q.astype(np.int32) * len(edge) + d_pq]
+            # Each node q and its neighbour p = q - offset: the pair's unaries on q.
+            p = pix - offset
+            d_pq_back = feats.q.difference_packed(packed, p, pix)
+            cost += to_q[category[p].astype(np.int32) * len(edge) + d_pq_back]
+            # One edge per pair of nodes whose cut costs something.
+            weight = edge[d_pq]
+            cut = (c_q == _NODE) & (weight > 0)
+            edges_i.append(np.flatnonzero(cut))
+            edges_j.append(index[q[cut]])
+            edges_w.append(weight[cut])
     t0 = time.thread_time()
-    graph = maxflow.Graph[float](n, sum(len(e) for e in edges_i))
+    n_edges = sum(len(e) for e in edges_i)
+    graph = maxflow.Graph[float](n, n_edges)
     graph.add_nodes(n)  # ids 0..n-1
     ids = np.arange(n)
-    if edges_i:
-        i = np.concatenate(edges_i)
-        if len(i):
-            weights = np.concatenate(edges_w).astype(np.float64)
-            graph.add_edges(i, np.concatenate(edges_j), weights, np.zeros_like(weights))
+    if n_edges:
+        weights = np.concatenate(edges_w).astype(np.float64)
+        graph.add_edges(np.concatenate(edges_i), np.concatenate(edges_j), weights, 0 * weights)
     # A person pixel ends on the sink side and pays the source capacity.
     graph.add_grid_tedges(ids, np.maximum(cost, 0), np.maximum(-cost, 0))
     t1 = time.thread_time()
     graph.maxflow()
     person = graph.get_grid_segments(ids)
-    labels.ravel()[pix] = person
+    labels[nodes] = person
     if seconds is not None:
         t2 = time.thread_time()
         seconds["graph"] = seconds.get("graph", 0.0) + t1 - t0

@@ -46,6 +46,13 @@ class Quantiser:
         )
         luma = _sqrt_bins(c.luma_difference_bins, 96).astype(np.uint8)
         object.__setattr__(self, "luma_diff_lut", luma)
+        # The difference bins in their place in N's index.
+        nd, nl = c.difference_bins, c.luma_difference_bins
+        place = {"hue_diff_place": (hue_diff, nd * nl), "sat_diff_place": (self.sat_diff_lut, nl)}
+        place["luma_diff_place"] = (luma, 1)
+        for name, (lut, stride) in place.items():
+            table = (lut.astype(np.int64) * stride).astype(np.int32)
+            object.__setattr__(self, name, table)
         # The same bins, multiplied into their place in the combined index of C, G and M.
 
         def place(lut, stride):
@@ -73,6 +80,25 @@ class Quantiser:
     @property
     def n_difference(self) -> int:
         return self.config.difference_bins**2 * self.config.luma_difference_bins
+
+    def pack(self, hue: np.ndarray, sat: np.ndarray, gray: np.ndarray, pad: int = 0) -> np.ndarray:
+        """The three channels N compares, as one uint32 per pixel (flat; the image padded
+        by `pad` zero pixels all round): a pair's difference then needs one gather per end."""
+        merged = cv2.merge([hue, sat, gray, np.zeros_like(hue)])
+        if pad:
+            merged = cv2.copyMakeBorder(merged, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
+        return np.ascontiguousarray(merged).view(np.uint32).ravel()
+
+    def difference_packed(self, packed: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """N's bin (int32) of the pixel pairs (p, q), flat indices into `pack`'s image."""
+        n = len(p)
+        a = packed[p].view(np.uint8).reshape(n, 4)
+        b = packed[q].view(np.uint8).reshape(n, 4)
+        d = cv2.absdiff(a, b)
+        index = self.hue_diff_place[d[:, 0]] + self.sat_diff_place[d[:, 1]]
+        if self.config.luma_difference_bins > 1:
+            index += self.luma_diff_place[d[:, 2]]
+        return index
 
     def difference(self, hue_p, sat_p, gray_p, hue_q, sat_q, gray_q) -> np.ndarray:
         """N's bin of pixel pairs: (hue, saturation[, luma] difference), any shape."""

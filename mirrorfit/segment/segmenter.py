@@ -17,6 +17,10 @@ from mirrorfit.segment.energy import LevelTables, solve, unary
 from mirrorfit.segment.features import FrameFeatures, Quantiser, scaled, scaled_labels
 from mirrorfit.segment.postprocess import clean, cut_thin_parts, largest_component, snap_edges
 
+# The room's image matches a frame after a global gain within 1 / MAX_GAIN..MAX_GAIN (the
+# light's flicker); farther, the frame is not of this room.
+MAX_GAIN = 1.25
+
 
 def _full_box(scale: int, box) -> tuple[slice, slice]:
     """The full-resolution slices of a box of the image at 1/scale."""
@@ -51,6 +55,7 @@ class Segmenter:
         tables: dict[int, dict[str, np.ndarray]],
         tables_config: TablesConfig,
         config: SegmentConfig,
+        backgrounds: dict[int, tuple[np.ndarray, float]] | None = None,
     ):
         config.validate()
         self.config = config
@@ -59,6 +64,10 @@ class Segmenter:
         if missing:
             raise ValueError(f"the model has no tables at scale 1/{missing[0]}")
         self.levels = {s: LevelTables.build(tables[s], config) for s in config.scales}
+        self.backgrounds = backgrounds or {}  # scale -> (room image, residual spread)
+        self.background_used = 0  # frames whose coarse solve used the background model
+        self._room_gain: float | None = None  # this frame's gain against it
+        self._room_on = False  # whether this frame matches the room (its finer scales too)
         self.history: list[_Past] = []  # newest last, at most two
         # CPU seconds of this thread per part, summed over frames (CPU, not wall: the figures
         # stay meaningful on a loaded machine; OpenCV's own worker threads are not counted).
@@ -89,8 +98,14 @@ class Segmenter:
             self._fine_gray = (box, feats.gray)  # the edge snap's luma, of this box
         pix = np.flatnonzero(nodes)
         shape = None
-        if prev1 is not None and scale == self.config.scales[0]:
-            shape = self._shape_prior(scale, prev1)
+        if scale == self.config.scales[0]:
+            if prev1 is not None:
+                shape = self._shape_prior(scale, prev1)
+            room = self._background_cost(scale, image, box, prev1)
+            if room is not None:
+                shape = room if shape is None else shape + room
+        elif self._room_on and scale in self.backgrounds:
+            shape = self._room_match(image, self.backgrounds[scale][0][box])
         cost = unary(lt, feats, pix, prev_gray, prev1, prev2, shape)
         t = self._tick(f"features+unary@1/{scale}", t)
         labels = solve(lt, feats, nodes, fixed, cost, self.config.connectivity, self.parts[scale])
@@ -108,6 +123,50 @@ class Segmenter:
             slice(max(0, (y - margin) // scale), min(h, (y + bh + margin) // scale + 1)),
             slice(max(0, (x - margin) // scale), min(w, (x + bw + margin) // scale + 1)),
         )
+
+    def _background_cost(self, scale: int, image: np.ndarray, box, previous) -> np.ndarray | None:
+        """F - B cost from the room's background image at `scale` (None: no model, or this
+        frame does not match it: another room)."""
+        cfg = self.config
+        self._room_gain, self._room_on = None, False
+        if scale not in self.backgrounds or cfg.background_weight <= 0:
+            return None
+        room = self.backgrounds[scale][0][box]
+        known = np.isfinite(room[..., 0])
+        away = known
+        if previous is not None and previous.any():  # the gain and the match from elsewhere
+            near = cv2.dilate(previous, np.ones((9, 9), np.uint8)) > 0
+            away = known & ~near
+        if np.count_nonzero(away) < 64:
+            return None
+        pixels = image.astype(np.float32)
+        gain = float(np.median(pixels[away].sum(axis=1) / np.maximum(room[away].sum(axis=1), 1)))
+        if not 1 / MAX_GAIN <= gain <= MAX_GAIN:  # not this room's light
+            return None
+        self._room_gain = gain
+        with np.errstate(invalid="ignore"):
+            difference = np.abs(pixels - np.float32(gain) * room).max(axis=2)
+        tolerance = np.float32(cfg.background_tolerance)
+        if np.mean(difference[away] < tolerance) < cfg.background_min_match:
+            return None
+        self.background_used += 1
+        self._room_on = True
+        difference[~known] = np.inf
+        match = np.clip(1 - difference / tolerance, 0, 1)
+        cost = np.float32(cfg.background_weight) * match
+        if cfg.background_differ_weight > 0:
+            differ = np.clip(difference[known] / tolerance - 2, 0, 1)
+            cost[known] -= np.float32(cfg.background_differ_weight) * differ
+        return cost
+
+    def _room_match(self, image: np.ndarray, room: np.ndarray) -> np.ndarray:
+        """The background image's F - B cost at a finer scale (the coarse solve's gain)."""
+        cfg = self.config
+        with np.errstate(invalid="ignore"):
+            scaled_room = np.float32(self._room_gain) * room.astype(np.float32)
+            difference = np.abs(image.astype(np.float32) - scaled_room).max(axis=2)
+            match = np.clip(1 - difference / np.float32(cfg.background_tolerance), 0, 1)
+        return np.float32(cfg.background_weight) * np.nan_to_num(match, nan=0.0)
 
     def _shape_prior(self, scale: int, previous: np.ndarray) -> np.ndarray | None:
         """F - B cost growing with the distance from the previous silhouette (labels at scale)."""

@@ -8,8 +8,13 @@ Per image scale the model holds, as negative log likelihoods (nats):
   T[a_t, a_t-1, a_t-2]    the label given the two previous ones (second-order Markov chain)
   prior[a]                the label's share, for frames before T has its history
 Counts are smoothed (Gaussian over bins, then a pseudo-count), so no bin is infinite.
+Beyond the paper, the coarse scales also keep the room's background image (per pixel the
+median colour where the masks show background): with a static camera every later take in
+the same room shows it again, and it tells a static background in the suit's colours and
+texture (a bookshelf, a board) from the person, which the tables cannot.
 """
 
+import warnings
 from collections.abc import Iterable
 
 import cv2
@@ -25,6 +30,41 @@ from mirrorfit.segment.features import (
 )
 
 TABLE_NAMES = ("C", "N", "G", "M", "T", "prior")
+# Coarse scales that also learn the room's background image (a static camera: the masked
+# frames show every pixel the person leaves free), and how many frames it keeps per scale.
+BACKGROUND_MIN_SCALE = 2
+BACKGROUND_MAX_FRAMES = 32
+BACKGROUND_MIN_SAMPLES = 3
+
+
+class _Background:
+    """The background image of one coarse scale: per pixel the median colour of the frames
+    where the pixel is surely background (not within one pixel of the person), NaN where
+    fewer than BACKGROUND_MIN_SAMPLES frames show it; and the residuals' robust spread."""
+
+    def __init__(self):
+        self.images: list[np.ndarray] = []
+
+    def add(self, image: np.ndarray, labels: np.ndarray) -> None:
+        near = cv2.dilate(labels, np.ones((3, 3), np.uint8)) > 0
+        sample = image.astype(np.float16)  # exact for 8-bit values, half the memory
+        sample[near] = np.nan
+        self.images.append(sample)
+        if len(self.images) > BACKGROUND_MAX_FRAMES:  # every other one: spread over the run
+            self.images = self.images[::2]
+
+    def result(self) -> tuple[np.ndarray, float]:
+        stack = np.stack(self.images)
+        seen = np.isfinite(stack[..., 0]).sum(axis=0)
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # pixels never seen: NaN
+            median = np.nanmedian(stack, axis=0)
+            residual = np.abs(stack - median)
+            spread = float(
+                1.4826 * np.nanmedian(residual[np.isfinite(residual)].astype(np.float32))
+            )
+        median[seen < BACKGROUND_MIN_SAMPLES] = np.nan
+        return median.astype(np.float32), spread if np.isfinite(spread) else 0.0
 
 
 class NotFittedError(RuntimeError):
@@ -171,6 +211,7 @@ class SegmentationTables:
         quantiser = Quantiser(config)
         counts = {s: _Counts(quantiser) for s in config.scales}
         history = {s: [] for s in config.scales}  # [(gray, labels)] of the previous frames
+        backgrounds = {s: _Background() for s in config.scales if s >= BACKGROUND_MIN_SCALE}
         frame_size = None
         n_masked = 0
         for frame, mask in zip(frames, masks, strict=True):
@@ -191,12 +232,15 @@ class SegmentationTables:
                 if s == 1 and config.fine_band_px > 0 and len(config.scales) > 1:
                     where = boundary_band(labels, config.fine_band_px)
                 counts[s].add(feats, labels, prev_gray, prev1, prev2, where)
+                if s in backgrounds:
+                    backgrounds[s].add(scaled(frame, s), labels)
                 history[s] = [*past[-1:], (feats.gray, labels)]
         if n_masked == 0:
             raise ValueError("no masked frame to learn from")
         self.tables_ = {s: counts[s].tables(config) for s in config.scales}
         self.counts_ = {s: int(counts[s].labels.sum()) for s in config.scales}
         self.temporal_samples_ = int(counts[1].temporal.sum())
+        self.backgrounds_ = {s: b.result() for s, b in backgrounds.items()}
         self.frame_size_ = frame_size
         self.n_frames_ = n_masked
         return self

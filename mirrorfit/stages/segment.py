@@ -14,12 +14,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
-import imageio_ffmpeg
 
 from mirrorfit.errors import InputError
 from mirrorfit.io.atomic import atomic_dir
 from mirrorfit.io.masks import write_mask
-from mirrorfit.io.video import probe_video, read_frames
+from mirrorfit.io.video import count_frames, probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import SegmentConfig
 from mirrorfit.segment.model import load_model
@@ -35,6 +34,7 @@ class SegmentReport:
     seconds: float
     frames_per_second: float
     parts: dict = field(default_factory=dict)  # CPU seconds per frame of the solver's parts
+    background_frames: int = 0  # frames whose coarse solve used the room's background image
 
 
 _FRAMES = re.compile(r"^\s*(\d*)\s*:\s*(\d*)\s*$")
@@ -122,21 +122,12 @@ class _Decoder(threading.Thread):
 
 
 def _count_frames(video: Path) -> tuple[int, tuple[int, int] | None]:
-    """The frame count of a video file (one ffmpeg pass that copies the stream, no decoding;
-    the decoder tells the size) or of a frame folder (with its size)."""
+    """The frame count of a video file (its packets, counted without decoding; the decoder
+    tells the size) or of a frame folder (with its size)."""
     if video.is_dir():
         info = probe_video(video)
         return info.n_frames, info.size
-    if not video.is_file():
-        raise InputError(video, "no such video file or frame folder")
-    try:
-        n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(video))
-    except (OSError, RuntimeError) as exc:
-        text = str(exc).strip().splitlines()
-        raise InputError(video, f"not a readable video ({text[0] if text else exc})") from None
-    if n_frames < 1:
-        raise InputError(video, "the video has no frames")
-    return int(n_frames), None
+    return count_frames(video), None
 
 
 def _first_frame(frames: str | None) -> int:
@@ -170,6 +161,7 @@ def run(
     decoder = _Decoder(video, first_index, None, config.queue_frames)
     decoder.start()
     done = 0
+    segmenter = None
     try:
         n_video, size = _count_frames(video)
         start, stop = frame_range(frames, n_video, video)
@@ -184,9 +176,12 @@ def run(
                 f"frames are {size[0]}x{size[1]}, the model {model_path} was trained on "
                 f"{model.frame_size[0]}x{model.frame_size[1]}",
             )
-        segmenter = Segmenter(model.tables, model.config, config)
+        segmenter = Segmenter(model.tables, model.config, config, model.backgrounds)
         t0 = time.perf_counter()  # frames/s from here: the start-up is the command's
         thread0, process0 = time.thread_time(), time.process_time()
+        opencv_threads = cv2.getNumThreads()
+        if config.opencv_threads > 0:
+            cv2.setNumThreads(config.opencv_threads)
         with atomic_dir(out) as tmp, ThreadPoolExecutor(config.writer_threads) as writers:
             pending = []
             wait = write_wait = 0.0
@@ -213,6 +208,8 @@ def run(
     finally:
         decoder.cancelled.set()
         decoder.join()
+        if segmenter is not None:
+            cv2.setNumThreads(opencv_threads)
     seconds = time.perf_counter() - t0
     thread_cpu, process_cpu = time.thread_time() - thread0, time.process_time() - process0
     parts = {k: v / max(done, 1) for k, v in segmenter.seconds.items()}
@@ -225,4 +222,5 @@ def run(
     parts["process_cpu"] = process_cpu / max(done, 1)
     parts["decode_wait"] = wait / max(done, 1)
     parts["write_wait"] = write_wait / max(done, 1)
-    return SegmentReport(Path(out), done, seconds, done / seconds if seconds > 0 else 0.0, parts)
+    fps = done / seconds if seconds > 0 else 0.0
+    return SegmentReport(Path(out), done, seconds, fps, parts, segmenter.background_used)
