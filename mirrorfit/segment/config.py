@@ -77,14 +77,13 @@ class SegmentConfig:
     # silhouette gain shape_inside_weight nats per shape_scale_px (0: off).
     shape_inside_weight: float = 0.0
     shape_inside_margin_px: float = 12.0
-    # Background model (train-seg's image of the room at the coarse scale, from the masked
-    # frames): a coarse pixel within background_tolerance gray levels of it (after the
-    # frame's global gain) costs a person label up to background_weight nats; one that
-    # differs by more than twice that gains background_differ_weight nats towards person.
-    # Used only in frames where at least background_min_match of the known pixels away
-    # from the person match (the same room; 0 weight: off).
+    # Background model (beyond the paper): train-seg's image of the room at 1/2..1/8, from
+    # the masked frames. A pixel within background_tolerance gray levels of it (after the
+    # frame's global gain) costs a person label up to background_weight nats, at 1/8 and in
+    # the 1/2 band (on the train-split clips, a clear difference as evidence for the person
+    # did not help). Used only in frames where at least background_min_match of its known
+    # pixels away from the person match (the same room; 0 weight: off).
     background_weight: float = 8.0
-    background_differ_weight: float = 0.0
     background_tolerance: float = 10.0
     background_min_match: float = 0.5
     # Solve every pixel at 1/scales[0], then only a band around the boundary at each finer
@@ -146,11 +145,11 @@ class SegmentConfig:
                 "shape_inside_margin_px must not be negative, "
                 "shape_scale_px must be positive"
             )
-        if min(self.background_weight, self.background_differ_weight) < 0 or not (
+        if self.background_weight < 0 or not (
             self.background_tolerance > 0 and 0 <= self.background_min_match <= 1
         ):
             raise ConfigError(
-                "segment.background_weight and background_differ_weight must not be negative,"
+                "segment.background_weight must not be negative,"
                 " background_tolerance must be positive, background_min_match within 0..1"
             )
         if self.search_margin_px < 0:

@@ -47,6 +47,23 @@ class _Past:
         return scaled_labels(np.ascontiguousarray(self.mask[_full_box(scale, box)]), scale)
 
 
+class _Room:
+    """The room's background image at one scale, ready for per-frame comparisons."""
+
+    UNSEEN = np.float32(-1e4)  # a colour no pixel matches
+
+    def __init__(self, image: np.ndarray):
+        self.known = np.isfinite(image[..., 0])
+        self.image = np.where(self.known[..., None], image, self.UNSEEN).astype(np.float32)
+        self.brightness = cv2.transform(self.image, np.ones((1, 3), np.float32))
+
+    def difference(self, pixels: np.ndarray, box, gain: float) -> np.ndarray:
+        """The largest channel difference of `pixels` (float32 RGB of `box`) from the room
+        times `gain` (unseen pixels: a huge difference)."""
+        channels = cv2.split(cv2.absdiff(pixels, np.float32(gain) * self.image[box]))
+        return cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+
+
 class Segmenter:
     """Segments successive frames of one clip; call it once per frame, in order."""
 
@@ -64,7 +81,7 @@ class Segmenter:
         if missing:
             raise ValueError(f"the model has no tables at scale 1/{missing[0]}")
         self.levels = {s: LevelTables.build(tables[s], config) for s in config.scales}
-        self.backgrounds = backgrounds or {}  # scale -> (room image, residual spread)
+        self.rooms = {s: _Room(image) for s, (image, _) in (backgrounds or {}).items()}
         self.background_used = 0  # frames whose coarse solve used the background model
         self._room_gain: float | None = None  # this frame's gain against it
         self._room_on = False  # whether this frame matches the room (its finer scales too)
@@ -104,8 +121,11 @@ class Segmenter:
             room = self._background_cost(scale, image, box, prev1)
             if room is not None:
                 shape = room if shape is None else shape + room
-        elif self._room_on and scale in self.backgrounds:
-            shape = self._room_match(image, self.backgrounds[scale][0][box])
+        elif self._room_on and scale in self.rooms:
+            difference = self.rooms[scale].difference(
+                image.astype(np.float32), box, self._room_gain
+            )
+            shape = self._match_cost(difference)
         cost = unary(lt, feats, pix, prev_gray, prev1, prev2, shape)
         t = self._tick(f"features+unary@1/{scale}", t)
         labels = solve(lt, feats, nodes, fixed, cost, self.config.connectivity, self.parts[scale])
@@ -129,44 +149,35 @@ class Segmenter:
         frame does not match it: another room)."""
         cfg = self.config
         self._room_gain, self._room_on = None, False
-        if scale not in self.backgrounds or cfg.background_weight <= 0:
+        if scale not in self.rooms or cfg.background_weight <= 0:
             return None
-        room = self.backgrounds[scale][0][box]
-        known = np.isfinite(room[..., 0])
+        room = self.rooms[scale]
+        known = room.known[box]
         away = known
         if previous is not None and previous.any():  # the gain and the match from elsewhere
-            near = cv2.dilate(previous, np.ones((9, 9), np.uint8)) > 0
-            away = known & ~near
+            near = cv2.dilate(previous, np.ones((9, 9), np.uint8))
+            away = known & (near == 0)
         if np.count_nonzero(away) < 64:
             return None
         pixels = image.astype(np.float32)
-        gain = float(np.median(pixels[away].sum(axis=1) / np.maximum(room[away].sum(axis=1), 1)))
+        brightness = cv2.transform(pixels, np.ones((1, 3), np.float32))
+        gain = float(np.median(brightness[away] / np.maximum(room.brightness[box][away], 1)))
         if not 1 / MAX_GAIN <= gain <= MAX_GAIN:  # not this room's light
             return None
         self._room_gain = gain
-        with np.errstate(invalid="ignore"):
-            difference = np.abs(pixels - np.float32(gain) * room).max(axis=2)
+        difference = room.difference(pixels, box, gain)
         tolerance = np.float32(cfg.background_tolerance)
         if np.mean(difference[away] < tolerance) < cfg.background_min_match:
             return None
         self.background_used += 1
         self._room_on = True
-        difference[~known] = np.inf
-        match = np.clip(1 - difference / tolerance, 0, 1)
-        cost = np.float32(cfg.background_weight) * match
-        if cfg.background_differ_weight > 0:
-            differ = np.clip(difference[known] / tolerance - 2, 0, 1)
-            cost[known] -= np.float32(cfg.background_differ_weight) * differ
-        return cost
+        return self._match_cost(difference)
 
-    def _room_match(self, image: np.ndarray, room: np.ndarray) -> np.ndarray:
-        """The background image's F - B cost at a finer scale (the coarse solve's gain)."""
+    def _match_cost(self, difference: np.ndarray) -> np.ndarray:
+        """background_weight nats at a match, falling to 0 at background_tolerance."""
         cfg = self.config
-        with np.errstate(invalid="ignore"):
-            scaled_room = np.float32(self._room_gain) * room.astype(np.float32)
-            difference = np.abs(image.astype(np.float32) - scaled_room).max(axis=2)
-            match = np.clip(1 - difference / np.float32(cfg.background_tolerance), 0, 1)
-        return np.float32(cfg.background_weight) * np.nan_to_num(match, nan=0.0)
+        match = 1 - difference * np.float32(1 / cfg.background_tolerance)
+        return np.float32(cfg.background_weight) * np.clip(match, 0, 1)
 
     def _shape_prior(self, scale: int, previous: np.ndarray) -> np.ndarray | None:
         """F - B cost growing with the distance from the previous silhouette (labels at scale)."""
