@@ -117,14 +117,17 @@ def solve(
     cost: np.ndarray,
     connectivity: int,
     seconds: dict[str, float] | None = None,
+    graph: "maxflow.GraphFloat | None" = None,
 ) -> np.ndarray:
     """Labels (0/1, uint8) of the image: `fixed` outside the bool mask `nodes`, cut inside.
 
     cost: the F - B unaries of the node pixels, in the order of np.flatnonzero(nodes).
+    graph: a PyMaxflow graph to reset and reuse (its memory stays allocated: building a
+    new graph per solve costs more than the cut), or None for a new one.
     """
     h, w = nodes.shape
     if nodes.all():
-        return _solve_grid(lt, feats, cost.reshape(h, w), connectivity, seconds)
+        return _solve_grid(lt, feats, cost.reshape(h, w), connectivity, seconds, graph)
     labels = fixed.copy()
     n = int(np.count_nonzero(nodes))
     if n == 0:
@@ -163,7 +166,7 @@ def solve(
             edges_w.append(weight[cut])
     t0 = time.thread_time()
     n_edges = sum(len(e) for e in edges_i)
-    graph = maxflow.Graph[float](n, n_edges)
+    graph = _fresh(graph, n, n_edges)
     graph.add_nodes(n)  # ids 0..n-1
     ids = np.arange(n)
     if n_edges:
@@ -183,6 +186,14 @@ def solve(
     return labels
 
 
+def _fresh(graph, n_nodes: int, n_edges: int):
+    """An empty graph: `graph` reset, or a new one sized for the nodes and edges."""
+    if graph is None:
+        return maxflow.Graph[float](n_nodes, n_edges)
+    graph.reset()
+    return graph
+
+
 def _structure(dy: int, dx: int) -> np.ndarray:
     """PyMaxflow's grid structure of one edge from a pixel to its neighbour (dy, dx)."""
     structure = np.zeros((3, 3), np.float64)
@@ -196,6 +207,7 @@ def _solve_grid(
     cost: np.ndarray,
     connectivity: int,
     seconds: dict[str, float] | None,
+    graph=None,
 ) -> np.ndarray:
     """`solve` where every pixel of the image is a node: the graph is a grid, built by
     PyMaxflow's grid calls from dense per-direction weight images."""
@@ -211,7 +223,7 @@ def _solve_grid(
         weights[p] = scale * lt.edge[diff]
         edges.append((weights, _structure(dy, dx)))
     t0 = time.thread_time()
-    graph = maxflow.Graph[float](h * w, len(edges) * h * w)
+    graph = _fresh(graph, h * w, len(edges) * h * w)
     ids = graph.add_grid_nodes((h, w))
     for weights, structure in edges:
         graph.add_grid_edges(ids, weights=weights, structure=structure, symmetric=False)

@@ -10,6 +10,7 @@ previous masks, the previous frame) is the segmenter's own output.
 import time
 
 import cv2
+import maxflow
 import numpy as np
 
 from mirrorfit.segment.config import SegmentConfig, TablesConfig
@@ -86,6 +87,7 @@ class Segmenter:
         self._room_gain: float | None = None  # this frame's gain against it
         self._room_on = False  # whether this frame matches the room (its finer scales too)
         self.history: list[_Past] = []  # newest last, at most two
+        self._graphs: dict = {}  # one PyMaxflow graph per scale, reset for every solve
         # CPU seconds of this thread per part, summed over frames (CPU, not wall: the figures
         # stay meaningful on a loaded machine; OpenCV's own worker threads are not counted).
         self.seconds: dict[str, float] = {}
@@ -128,7 +130,11 @@ class Segmenter:
             shape = self._match_cost(difference)
         cost = unary(lt, feats, pix, prev_gray, prev1, prev2, shape)
         t = self._tick(f"features+unary@1/{scale}", t)
-        labels = solve(lt, feats, nodes, fixed, cost, self.config.connectivity, self.parts[scale])
+        if scale not in self._graphs:
+            self._graphs[scale] = maxflow.Graph[float]()
+        cfg = self.config
+        graph = self._graphs[scale]
+        labels = solve(lt, feats, nodes, fixed, cost, cfg.connectivity, self.parts[scale], graph)
         self._tick(f"pairwise+cut@1/{scale}", t)
         return labels
 
