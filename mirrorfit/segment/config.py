@@ -83,8 +83,8 @@ class SegmentConfig:
     # the 1/2 band (on the train-split clips, a clear difference as evidence for the person
     # did not help). Used only in frames where at least background_min_match of its known
     # pixels away from the person match (the same room; 0 weight: off).
-    background_weight: float = 8.0
-    background_tolerance: float = 10.0
+    background_weight: float = 16.0
+    background_tolerance: float = 14.0
     background_min_match: float = 0.5
     # Solve every pixel at 1/scales[0], then only a band around the boundary at each finer
     # scale; the last must be 1 (full resolution). [1]: one full-resolution solve.
