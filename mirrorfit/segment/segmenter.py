@@ -204,8 +204,11 @@ class Segmenter:
             cost -= np.float32(cfg.shape_inside_weight / cfg.shape_scale_px) * deep
         return cost
 
-    def __call__(self, frame: np.ndarray) -> np.ndarray:
-        """The person mask (H, W) uint8, 0/1, of the next frame."""
+    def __call__(self, frame: np.ndarray, coarse: np.ndarray | None = None) -> np.ndarray:
+        """The person mask (H, W) uint8, 0/1, of the next frame.
+
+        coarse: the frame at 1/scales[0] (features.scaled), when another thread made it.
+        """
         cfg = self.config
         h, w = frame.shape[:2]
         t = time.thread_time()
@@ -214,7 +217,7 @@ class Segmenter:
         everything = (slice(0, h_first), slice(0, w_first))
         search = self._search_box(first, h_first, w_first)
         # The whole frame at the first scale: its gray image serves the next frame's M.
-        whole = scaled(frame, first)
+        whole = scaled(frame, first) if coarse is None else coarse
         image = np.ascontiguousarray(whole[search])
         self._whole = {first: everything}
         self._fine_gray = None

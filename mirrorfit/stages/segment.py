@@ -21,6 +21,7 @@ from mirrorfit.io.masks import write_mask
 from mirrorfit.io.video import count_frames, probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import SegmentConfig
+from mirrorfit.segment.features import scaled
 from mirrorfit.segment.model import load_model
 from mirrorfit.segment.segmenter import Segmenter
 
@@ -83,11 +84,14 @@ def rgb_frames(video: Path):
 
 
 class _Decoder(threading.Thread):
-    """Decodes frames start..stop-1 (stop None: to the end, until told) into a bounded queue."""
+    """Decodes frames start..stop-1 (stop None: to the end, until told) into a bounded queue,
+    each with its image at 1/coarse_scale (the segmenter's first scale), made here beside
+    the solver."""
 
-    def __init__(self, video: Path, start: int, stop: int | None, depth: int):
+    def __init__(self, video: Path, start: int, stop: int | None, depth: int, coarse_scale: int):
         super().__init__(daemon=True)
         self.video, self.start_index, self.stop_index = video, start, stop
+        self.coarse_scale = coarse_scale
         self.frames: queue.Queue = queue.Queue(maxsize=depth)
         self.cancelled = threading.Event()
 
@@ -98,7 +102,7 @@ class _Decoder(threading.Thread):
                 if self.cancelled.is_set() or (stop is not None and index >= stop):
                     break
                 if index >= self.start_index:
-                    self._put((index, frame))
+                    self._put((index, frame, scaled(frame, self.coarse_scale)))
             self._put(_END)
         except BaseException as exc:  # handed to the solver's thread
             self._put(exc)
@@ -158,7 +162,7 @@ def run(
         )
     # The decoder starts at once: its ffmpeg opens the video while the probe runs.
     first_index = _first_frame(frames)
-    decoder = _Decoder(video, first_index, None, config.queue_frames)
+    decoder = _Decoder(video, first_index, None, config.queue_frames, config.scales[0])
     decoder.start()
     done = 0
     segmenter = None
@@ -194,9 +198,9 @@ def run(
                         video,
                         f"--frames {frames or ':'}: the video ended after {start + done} frames",
                     )
-                index, frame = item
-                mask = segmenter(frame)
-                pending.append(writers.submit(write_mask, tmp, index, mask * 255))
+                index, frame, coarse = item
+                mask = segmenter(frame, coarse)  # 0/1: the writer makes it 0/255
+                pending.append(writers.submit(write_mask, tmp, index, mask))
                 if len(pending) > 2 * config.writer_threads:
                     t = time.perf_counter()
                     pending.pop(0).result()
