@@ -330,6 +330,16 @@ def main() -> int:
                   f"ms CPU per frame (all threads + ffmpeg), peak {r['peak_mb']} MB; load "
                   f"average {r['load_average']} on {os.cpu_count()} cores")  # fmt: skip
             print("  per part (solver-thread CPU ms/frame; *_wait: wall):", json.dumps(parts_ms))
+            # CPU per frame by where it runs: the solver's thread (decode's 1/8 image and
+            # the PNG writing are on other threads), those other threads of the process,
+            # and the rest (ffmpeg's decoding, the frame count, the interpreter's start).
+            solver, process = parts_ms["solver_thread_cpu"], parts_ms["process_cpu"]
+            r["cpu_ms_by_place"] = where = {
+                "solver thread": solver,
+                "decoder + writer threads": round(process - solver, 1),
+                "ffmpeg + start-up": round(r["cpu_ms_per_frame"] - process, 1),
+            }
+            print("  CPU ms/frame by place:", json.dumps(where))
         if args.baseline:
             a, b = results["speed this tree"], results["speed baseline"]
             ratio = {
