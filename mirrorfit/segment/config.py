@@ -55,7 +55,7 @@ class TablesConfig:
 
 @dataclass
 class SegmentConfig:
-    sigma_c: float = 1.0  # weight of colour C (hue x saturation)
+    sigma_c: float = 1.25  # weight of colour C (hue x saturation)
     sigma_n: float = 1.5  # weight of the neighbourhood term N (pairwise)
     sigma_g: float = 1.0  # weight of gradient G
     sigma_m: float = 0.5  # weight of motion M (needs the previous frame's labels)
