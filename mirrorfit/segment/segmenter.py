@@ -10,12 +10,17 @@ previous masks, the previous frame) is the segmenter's own output.
 import time
 
 import cv2
+import maxflow
 import numpy as np
 
 from mirrorfit.segment.config import SegmentConfig, TablesConfig
 from mirrorfit.segment.energy import LevelTables, solve, unary
 from mirrorfit.segment.features import FrameFeatures, Quantiser, scaled, scaled_labels
 from mirrorfit.segment.postprocess import clean, cut_thin_parts, largest_component, snap_edges
+
+# The room's image matches a frame after a global gain within 1 / MAX_GAIN..MAX_GAIN (the
+# light's flicker); farther, the frame is not of this room.
+MAX_GAIN = 1.25
 
 
 def _full_box(scale: int, box) -> tuple[slice, slice]:
@@ -43,6 +48,23 @@ class _Past:
         return scaled_labels(np.ascontiguousarray(self.mask[_full_box(scale, box)]), scale)
 
 
+class _Room:
+    """The room's background image at one scale, ready for per-frame comparisons."""
+
+    UNSEEN = np.float32(-1e4)  # a colour no pixel matches
+
+    def __init__(self, image: np.ndarray):
+        self.known = np.isfinite(image[..., 0])
+        self.image = np.where(self.known[..., None], image, self.UNSEEN).astype(np.float32)
+        self.brightness = cv2.transform(self.image, np.ones((1, 3), np.float32))
+
+    def difference(self, pixels: np.ndarray, box, gain: float) -> np.ndarray:
+        """The largest channel difference of `pixels` (float32 RGB of `box`) from the room
+        times `gain` (unseen pixels: a huge difference)."""
+        channels = cv2.split(cv2.absdiff(pixels, np.float32(gain) * self.image[box]))
+        return cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+
+
 class Segmenter:
     """Segments successive frames of one clip; call it once per frame, in order."""
 
@@ -51,6 +73,7 @@ class Segmenter:
         tables: dict[int, dict[str, np.ndarray]],
         tables_config: TablesConfig,
         config: SegmentConfig,
+        backgrounds: dict[int, tuple[np.ndarray, float]] | None = None,
     ):
         config.validate()
         self.config = config
@@ -59,7 +82,12 @@ class Segmenter:
         if missing:
             raise ValueError(f"the model has no tables at scale 1/{missing[0]}")
         self.levels = {s: LevelTables.build(tables[s], config) for s in config.scales}
+        self.rooms = {s: _Room(image) for s, (image, _) in (backgrounds or {}).items()}
+        self.background_used = 0  # frames whose coarse solve used the background model
+        self._room_gain: float | None = None  # this frame's gain against it
+        self._room_on = False  # whether this frame matches the room (its finer scales too)
         self.history: list[_Past] = []  # newest last, at most two
+        self._graphs: dict = {}  # one PyMaxflow graph per scale, reset for every solve
         # CPU seconds of this thread per part, summed over frames (CPU, not wall: the figures
         # stay meaningful on a loaded machine; OpenCV's own worker threads are not counted).
         self.seconds: dict[str, float] = {}
@@ -89,11 +117,24 @@ class Segmenter:
             self._fine_gray = (box, feats.gray)  # the edge snap's luma, of this box
         pix = np.flatnonzero(nodes)
         shape = None
-        if prev1 is not None and scale == self.config.scales[0]:
-            shape = self._shape_prior(scale, prev1)
+        if scale == self.config.scales[0]:
+            if prev1 is not None:
+                shape = self._shape_prior(scale, prev1)
+            room = self._background_cost(scale, image, box, prev1)
+            if room is not None:
+                shape = room if shape is None else shape + room
+        elif self._room_on and scale in self.rooms:
+            difference = self.rooms[scale].difference(
+                image.astype(np.float32), box, self._room_gain
+            )
+            shape = self._match_cost(difference)
         cost = unary(lt, feats, pix, prev_gray, prev1, prev2, shape)
         t = self._tick(f"features+unary@1/{scale}", t)
-        labels = solve(lt, feats, nodes, fixed, cost, self.config.connectivity, self.parts[scale])
+        if scale not in self._graphs:
+            self._graphs[scale] = maxflow.Graph[float]()
+        cfg = self.config
+        graph = self._graphs[scale]
+        labels = solve(lt, feats, nodes, fixed, cost, cfg.connectivity, self.parts[scale], graph)
         self._tick(f"pairwise+cut@1/{scale}", t)
         return labels
 
@@ -108,6 +149,41 @@ class Segmenter:
             slice(max(0, (y - margin) // scale), min(h, (y + bh + margin) // scale + 1)),
             slice(max(0, (x - margin) // scale), min(w, (x + bw + margin) // scale + 1)),
         )
+
+    def _background_cost(self, scale: int, image: np.ndarray, box, previous) -> np.ndarray | None:
+        """F - B cost from the room's background image at `scale` (None: no model, or this
+        frame does not match it: another room)."""
+        cfg = self.config
+        self._room_gain, self._room_on = None, False
+        if scale not in self.rooms or cfg.background_weight <= 0:
+            return None
+        room = self.rooms[scale]
+        known = room.known[box]
+        away = known
+        if previous is not None and previous.any():  # the gain and the match from elsewhere
+            near = cv2.dilate(previous, np.ones((9, 9), np.uint8))
+            away = known & (near == 0)
+        if np.count_nonzero(away) < 64:
+            return None
+        pixels = image.astype(np.float32)
+        brightness = cv2.transform(pixels, np.ones((1, 3), np.float32))
+        gain = float(np.median(brightness[away] / np.maximum(room.brightness[box][away], 1)))
+        if not 1 / MAX_GAIN <= gain <= MAX_GAIN:  # not this room's light
+            return None
+        self._room_gain = gain
+        difference = room.difference(pixels, box, gain)
+        tolerance = np.float32(cfg.background_tolerance)
+        if np.mean(difference[away] < tolerance) < cfg.background_min_match:
+            return None
+        self.background_used += 1
+        self._room_on = True
+        return self._match_cost(difference)
+
+    def _match_cost(self, difference: np.ndarray) -> np.ndarray:
+        """background_weight nats at a match, falling to 0 at background_tolerance."""
+        cfg = self.config
+        match = 1 - difference * np.float32(1 / cfg.background_tolerance)
+        return np.float32(cfg.background_weight) * np.clip(match, 0, 1)
 
     def _shape_prior(self, scale: int, previous: np.ndarray) -> np.ndarray | None:
         """F - B cost growing with the distance from the previous silhouette (labels at scale)."""
@@ -128,8 +204,11 @@ class Segmenter:
             cost -= np.float32(cfg.shape_inside_weight / cfg.shape_scale_px) * deep
         return cost
 
-    def __call__(self, frame: np.ndarray) -> np.ndarray:
-        """The person mask (H, W) uint8, 0/1, of the next frame."""
+    def __call__(self, frame: np.ndarray, coarse: np.ndarray | None = None) -> np.ndarray:
+        """The person mask (H, W) uint8, 0/1, of the next frame.
+
+        coarse: the frame at 1/scales[0] (features.scaled), when another thread made it.
+        """
         cfg = self.config
         h, w = frame.shape[:2]
         t = time.thread_time()
@@ -138,7 +217,7 @@ class Segmenter:
         everything = (slice(0, h_first), slice(0, w_first))
         search = self._search_box(first, h_first, w_first)
         # The whole frame at the first scale: its gray image serves the next frame's M.
-        whole = scaled(frame, first)
+        whole = scaled(frame, first) if coarse is None else coarse
         image = np.ascontiguousarray(whole[search])
         self._whole = {first: everything}
         self._fine_gray = None

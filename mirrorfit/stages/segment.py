@@ -14,14 +14,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
-import imageio_ffmpeg
 
 from mirrorfit.errors import InputError
 from mirrorfit.io.atomic import atomic_dir
 from mirrorfit.io.masks import write_mask
-from mirrorfit.io.video import probe_video, read_frames
+from mirrorfit.io.video import count_frames, probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import SegmentConfig
+from mirrorfit.segment.features import scaled
 from mirrorfit.segment.model import load_model
 from mirrorfit.segment.segmenter import Segmenter
 
@@ -35,6 +35,7 @@ class SegmentReport:
     seconds: float
     frames_per_second: float
     parts: dict = field(default_factory=dict)  # CPU seconds per frame of the solver's parts
+    background_frames: int = 0  # frames whose coarse solve used the room's background image
 
 
 _FRAMES = re.compile(r"^\s*(\d*)\s*:\s*(\d*)\s*$")
@@ -83,11 +84,14 @@ def rgb_frames(video: Path):
 
 
 class _Decoder(threading.Thread):
-    """Decodes frames start..stop-1 (stop None: to the end, until told) into a bounded queue."""
+    """Decodes frames start..stop-1 (stop None: to the end, until told) into a bounded queue,
+    each with its image at 1/coarse_scale (the segmenter's first scale), made here beside
+    the solver."""
 
-    def __init__(self, video: Path, start: int, stop: int | None, depth: int):
+    def __init__(self, video: Path, start: int, stop: int | None, depth: int, coarse_scale: int):
         super().__init__(daemon=True)
         self.video, self.start_index, self.stop_index = video, start, stop
+        self.coarse_scale = coarse_scale
         self.frames: queue.Queue = queue.Queue(maxsize=depth)
         self.cancelled = threading.Event()
 
@@ -98,7 +102,7 @@ class _Decoder(threading.Thread):
                 if self.cancelled.is_set() or (stop is not None and index >= stop):
                     break
                 if index >= self.start_index:
-                    self._put((index, frame))
+                    self._put((index, frame, scaled(frame, self.coarse_scale)))
             self._put(_END)
         except BaseException as exc:  # handed to the solver's thread
             self._put(exc)
@@ -122,21 +126,12 @@ class _Decoder(threading.Thread):
 
 
 def _count_frames(video: Path) -> tuple[int, tuple[int, int] | None]:
-    """The frame count of a video file (one ffmpeg pass that copies the stream, no decoding;
-    the decoder tells the size) or of a frame folder (with its size)."""
+    """The frame count of a video file (its packets, counted without decoding; the decoder
+    tells the size) or of a frame folder (with its size)."""
     if video.is_dir():
         info = probe_video(video)
         return info.n_frames, info.size
-    if not video.is_file():
-        raise InputError(video, "no such video file or frame folder")
-    try:
-        n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(video))
-    except (OSError, RuntimeError) as exc:
-        text = str(exc).strip().splitlines()
-        raise InputError(video, f"not a readable video ({text[0] if text else exc})") from None
-    if n_frames < 1:
-        raise InputError(video, "the video has no frames")
-    return int(n_frames), None
+    return count_frames(video), None
 
 
 def _first_frame(frames: str | None) -> int:
@@ -167,9 +162,10 @@ def run(
         )
     # The decoder starts at once: its ffmpeg opens the video while the probe runs.
     first_index = _first_frame(frames)
-    decoder = _Decoder(video, first_index, None, config.queue_frames)
+    decoder = _Decoder(video, first_index, None, config.queue_frames, config.scales[0])
     decoder.start()
     done = 0
+    segmenter = None
     try:
         n_video, size = _count_frames(video)
         start, stop = frame_range(frames, n_video, video)
@@ -184,9 +180,12 @@ def run(
                 f"frames are {size[0]}x{size[1]}, the model {model_path} was trained on "
                 f"{model.frame_size[0]}x{model.frame_size[1]}",
             )
-        segmenter = Segmenter(model.tables, model.config, config)
+        segmenter = Segmenter(model.tables, model.config, config, model.backgrounds)
         t0 = time.perf_counter()  # frames/s from here: the start-up is the command's
         thread0, process0 = time.thread_time(), time.process_time()
+        opencv_threads = cv2.getNumThreads()
+        if config.opencv_threads > 0:
+            cv2.setNumThreads(config.opencv_threads)
         with atomic_dir(out) as tmp, ThreadPoolExecutor(config.writer_threads) as writers:
             pending = []
             wait = write_wait = 0.0
@@ -199,9 +198,9 @@ def run(
                         video,
                         f"--frames {frames or ':'}: the video ended after {start + done} frames",
                     )
-                index, frame = item
-                mask = segmenter(frame)
-                pending.append(writers.submit(write_mask, tmp, index, mask * 255))
+                index, frame, coarse = item
+                mask = segmenter(frame, coarse)  # 0/1: the writer makes it 0/255
+                pending.append(writers.submit(write_mask, tmp, index, mask))
                 if len(pending) > 2 * config.writer_threads:
                     t = time.perf_counter()
                     pending.pop(0).result()
@@ -213,6 +212,8 @@ def run(
     finally:
         decoder.cancelled.set()
         decoder.join()
+        if segmenter is not None:
+            cv2.setNumThreads(opencv_threads)
     seconds = time.perf_counter() - t0
     thread_cpu, process_cpu = time.thread_time() - thread0, time.process_time() - process0
     parts = {k: v / max(done, 1) for k, v in segmenter.seconds.items()}
@@ -225,4 +226,5 @@ def run(
     parts["process_cpu"] = process_cpu / max(done, 1)
     parts["decode_wait"] = wait / max(done, 1)
     parts["write_wait"] = write_wait / max(done, 1)
-    return SegmentReport(Path(out), done, seconds, done / seconds if seconds > 0 else 0.0, parts)
+    fps = done / seconds if seconds > 0 else 0.0
+    return SegmentReport(Path(out), done, seconds, fps, parts, segmenter.background_used)
