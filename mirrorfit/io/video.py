@@ -237,10 +237,8 @@ def probe_video(source: str | Path) -> VideoInfo:
         reader = imageio_ffmpeg.read_frames(str(source))
         meta = next(reader)
         reader.close()
-        n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(source))
     except (OSError, RuntimeError, StopIteration) as exc:
         text = str(exc).strip().splitlines()
         raise InputError(source, f"not a readable video ({text[0] if text else exc})") from None
-    if n_frames < 1:
-        raise InputError(source, "the video has no frames")
+    n_frames = count_frames(source)
     return VideoInfo(int(n_frames), tuple(int(v) for v in meta["size"]), meta.get("fps") or None)

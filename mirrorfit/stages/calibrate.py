@@ -11,7 +11,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import imageio_ffmpeg
 import numpy as np
 
 from mirrorfit.calibrate.config import CalibrateConfig, world_unit_m
@@ -20,7 +19,7 @@ from mirrorfit.calibrate.select import spread_views, view_features
 from mirrorfit.calibrate.solve import calibrate_intrinsics, world_pose
 from mirrorfit.errors import ConfigError, InputError
 from mirrorfit.io.camera import Camera, write_camera
-from mirrorfit.io.video import IMAGE_SUFFIXES, read_frames
+from mirrorfit.io.video import IMAGE_SUFFIXES, count_frames, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.synth.board import Board
 
@@ -44,11 +43,10 @@ def frame_count_hint(source: str | Path) -> int | None:
     source = Path(source)
     if source.is_dir():
         return sum(1 for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) or None
-    try:  # stream copy, no decoding: fast (stopping a reader early makes ffmpeg complain)
-        n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(source))
-    except (OSError, RuntimeError, ValueError):
+    try:  # packets by stream copy, nothing decoded
+        return count_frames(source)
+    except InputError:
         return None  # read_frames reports the problem properly
-    return int(n_frames) or None
 
 
 @dataclass
