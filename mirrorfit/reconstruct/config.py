@@ -49,7 +49,7 @@ class TemporalConfig:
 
 @dataclass
 class ReconstructConfig:
-    chunk_frames: int = 256  # frames regressed by one matrix product
+    chunk_frames: int = 32  # frames regressed together (in a thread beside the features)
     workers: int = 2  # threads computing per-frame features and skin blobs
     read_ahead: int = 8  # decoded frames and masks queued ahead of the workers
     rigid: RigidConfig = field(default_factory=RigidConfig)

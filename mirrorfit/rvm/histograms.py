@@ -40,11 +40,12 @@ def _pairs(xy: np.ndarray, offsets: np.ndarray, frames: np.ndarray, radius: np.n
 def _log_polar_bins(delta: np.ndarray, scale: np.ndarray, inner: float) -> tuple:
     """Radial bin (log-spaced over [inner, 1] of `scale`, nearer points in bin 0; beyond 1:
     -1) and angular bin (12 sectors of the image-plane angle to the horizontal axis)."""
-    r = np.hypot(delta[:, 0], delta[:, 1]) / scale
-    with np.errstate(divide="ignore"):
-        t = np.log(r / inner) / np.log(1.0 / inner)  # 0 at inner, 1 at the outer radius
-    radial = np.clip(np.floor(t * N_RADIAL), 0, N_RADIAL - 1).astype(np.int64)
-    radial[r > 1.0] = -1
+    # Bin k >= 1 starts at inner * (1 / inner) ** (k / N_RADIAL) of `scale`: compared in
+    # squared distances (no square root, no logarithm per pair).
+    r2 = (delta[:, 0] ** 2 + delta[:, 1] ** 2) / np.square(scale)
+    edges2 = (inner * (1.0 / inner) ** (np.arange(1, N_RADIAL) / N_RADIAL)) ** 2
+    radial = np.searchsorted(edges2, r2, side="right").astype(np.int64)
+    radial[r2 > 1.0] = -1
     angle = np.arctan2(delta[:, 1], delta[:, 0])  # (-pi, pi]
     angular = np.floor((angle + np.pi) * (N_ANGULAR / (2 * np.pi))).astype(np.int64)
     angular %= N_ANGULAR  # pi and -pi are one direction

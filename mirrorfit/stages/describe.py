@@ -6,9 +6,10 @@ from pathlib import Path
 
 from mirrorfit.config import load_config, to_dict
 from mirrorfit.describe.config import DescribeConfig
-from mirrorfit.describe.frame import frame_features
+from mirrorfit.describe.frame import cropped_frame_features
 from mirrorfit.describe.skin import SkinClassifier
 from mirrorfit.describe.stream import read_masks_ahead
+from mirrorfit.describe.yuv import VideoFrames
 from mirrorfit.errors import InputError
 from mirrorfit.io.features import FeatureWriter
 from mirrorfit.io.masks import mask_indices
@@ -78,14 +79,16 @@ def run(
     if total <= 0:
         raise InputError(masks, f"{n_masks} masks, none from frame {start} on")
     clock = time.perf_counter()
-    source = read_frames(video)
+    # Frames as ffmpeg decodes them (yuv420p), converted to RGB in the person's box alone:
+    # the same pixels as `reconstruct --masks` looks at.
+    source = VideoFrames(video) if video.is_file() else read_frames(video)
     mask_stream = read_masks_ahead(masks, range(start, start + total), config.mask_threads)
     writer = FeatureWriter(out, with_skin=skin is not None)
     no_person = []
     frame_size = None
     n_video = 0
     try:
-        for index, rgb in enumerate(source):
+        for index, frame in enumerate(source):
             n_video = index + 1
             if index < start:
                 continue
@@ -94,14 +97,14 @@ def run(
                     break
                 raise InputError(masks, f"{n_masks} masks, but the video has more frames ({video})")
             mask = next(mask_stream)
-            if mask.shape != rgb.shape[:2]:
+            if mask.shape != frame.shape[:2]:
                 raise InputError(
                     masks,
                     f"mask of frame {index} is {mask.shape[1]}x{mask.shape[0]}, "
-                    f"the video is {rgb.shape[1]}x{rgb.shape[0]}",
+                    f"the video is {frame.shape[1]}x{frame.shape[0]}",
                 )
-            frame_size = (rgb.shape[1], rgb.shape[0])
-            features = frame_features(rgb, mask, config, skin)
+            frame_size = (frame.shape[1], frame.shape[0])
+            features = cropped_frame_features(frame, mask, config, skin)
             if not features.has_person:
                 no_person.append(index)
             writer.add(features)

@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
-import imageio_ffmpeg
 import numpy as np
 
 from mirrorfit.body.bind import guess_unit_cm
+from mirrorfit.describe.yuv import VideoFrames, YuvFrame
 from mirrorfit.errors import ConfigError, InputError
 from mirrorfit.io.bvh import write_bvh
 from mirrorfit.io.camera import Camera, read_camera
@@ -33,6 +33,7 @@ from mirrorfit.reconstruct.config import ReconstructConfig
 from mirrorfit.reconstruct.fill import frame_ranges, nearest_valid
 from mirrorfit.reconstruct.rigid import anchor_points, rigid_shifts, shift_body, skin_anchors
 from mirrorfit.reconstruct.smooth import smooth_vectors
+from mirrorfit.reconstruct.threads import single_threaded_libraries
 from mirrorfit.skeleton.kinematics import forward_kinematics
 from mirrorfit.skeleton.model import Motion
 
@@ -78,7 +79,12 @@ class _Track:
     skin_area: list[np.ndarray] = field(default_factory=list)
 
     def add(self, model, features: FeatureSet) -> None:
-        self.vectors.append(np.asarray(model.predict_vectors(features), dtype=np.float64))
+        self.extend((features, np.asarray(model.predict_vectors(features), dtype=np.float64)))
+
+    def extend(self, regressed: tuple[FeatureSet, np.ndarray]) -> None:
+        """Add a chunk: its features and their pose vectors."""
+        features, vectors = regressed
+        self.vectors.append(vectors)
         self.boxes.append(np.asarray(features.box, dtype=np.float64))
         self.has_person.append(np.asarray(features.has_person, dtype=bool))
         self.n_markers.append(np.diff(features.marker_offsets))
@@ -94,36 +100,29 @@ class _Track:
 
 
 class _VideoStream:
-    """One pass over a video: its frame rate (None for a frame folder) and its RGB frames,
-    from a single ffmpeg start (each start costs a few tenths of a second)."""
+    """One pass over a video: its frame rate (None for a frame folder) and its frames, from a
+    single ffmpeg start (each start costs a few tenths of a second): RGB arrays, or with
+    `yuv` `YuvFrame`s, converted to RGB only where they are looked at."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, yuv: bool = False):
         self.path = path
         self.fps: float | None = None
         if path.is_dir():
             self._frames = read_frames(path)
             return
-        try:
-            self._reader = imageio_ffmpeg.read_frames(str(path))
-            meta = next(self._reader)
-        except (OSError, RuntimeError, StopIteration) as exc:
-            raise InputError(path, f"not a readable video ({str(exc).splitlines()[0]})") from None
-        self.fps = float(meta.get("fps") or 0.0) or None
-        self._size = tuple(meta["size"])
-        self._frames = self._decoded()
+        video = VideoFrames(path, yuv=yuv)
+        self.fps = video.fps
+        self._frames = iter(video)
 
-    def _decoded(self) -> Iterator[np.ndarray]:
-        width, height = self._size
-        try:
-            for raw in self._reader:
-                yield np.frombuffer(raw, dtype=np.uint8).reshape(height, width, 3)
-        except (OSError, RuntimeError) as exc:
-            raise InputError(self.path, f"video ended with an error ({exc})") from None
-        finally:
-            self._reader.close()
-
-    def __iter__(self) -> Iterator[np.ndarray]:
+    def __iter__(self) -> Iterator[np.ndarray | YuvFrame]:
         return self._frames
+
+
+def _regress(
+    model, chunk: list[FrameFeatures], frame_size: tuple[int, int], fps: float | None
+) -> tuple[FeatureSet, np.ndarray]:
+    features = FeatureSet.from_frames(chunk, frame_size, fps or 0.0)
+    return features, np.asarray(model.predict_vectors(features), dtype=np.float64)
 
 
 def _load_model(path: str | Path):
@@ -154,25 +153,27 @@ def _stream_features(
     """Per-frame features (and the frame size) from the video and the mask folder, in order.
 
     The main thread reads ffmpeg's decoded frames; workers read each frame's mask and compute
-    its features (OpenCV releases the GIL), `read_ahead` frames in flight at most.
+    its features (OpenCV releases the GIL), `read_ahead` frames in flight at most. Only the
+    mask's bounding box and the skin search's margin around it are converted to RGB and
+    looked at (features depend on nothing outside it).
     """
-    from mirrorfit.describe import frame_features
+    from mirrorfit.describe.frame import cropped_frame_features
 
     have = set(mask_indices(masks))
     describe = _describe_config(model)
     skin = getattr(model, "skin", None)
 
-    def work(index: int, rgb: np.ndarray) -> tuple[FrameFeatures, tuple[int, int]]:
-        size = (rgb.shape[1], rgb.shape[0])
+    def work(index: int, frame: np.ndarray | YuvFrame) -> tuple[FrameFeatures, tuple[int, int]]:
+        height, width = frame.shape[:2]
         if index not in have:
-            return FrameFeatures.empty(with_skin=skin is not None), size
+            return FrameFeatures.empty(with_skin=skin is not None), (width, height)
         mask = _read_mask(masks / mask_name(index))
-        if mask.shape != rgb.shape[:2]:
+        if mask.shape != (height, width):
             raise InputError(
                 masks / mask_name(index),
-                f"mask is {mask.shape[1]}x{mask.shape[0]}, the video {rgb.shape[1]}x{rgb.shape[0]}",
+                f"mask is {mask.shape[1]}x{mask.shape[0]}, the video {width}x{height}",
             )
-        return frame_features(rgb, mask, describe, skin), size
+        return cropped_frame_features(frame, mask, describe, skin), (width, height)
 
     pending: deque = deque()
     with ThreadPoolExecutor(config.workers, thread_name_prefix="reconstruct") as pool:
@@ -233,12 +234,16 @@ def _cpu_seconds() -> float:
 
 
 def _read_mask(path: Path) -> np.ndarray:
-    """read_mask's 0/255 mask (above 127 = person), thresholded by OpenCV in one pass
-    (about half of numpy's cost at 1440x1080, where mask reading is a large share)."""
+    """The mask PNG's grey values, not thresholded (the caller thresholds the person's box:
+    above 127 = person, as read_mask). An 8-bit grey PNG is read as it is stored, which
+    skips OpenCV's colour conversion (a fifth of the read at 1440x1080)."""
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is not None and image.ndim == 2 and image.dtype == np.uint8:
+        return image
     image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     if image is None:
         return read_mask(path)  # its error names the problem
-    return cv2.threshold(image, 127, 255, cv2.THRESH_BINARY)[1]
+    return image
 
 
 def _check_camera(camera: Camera, frame_size: tuple[int, int], where: Path) -> None:
@@ -274,6 +279,11 @@ def run(
     config: ReconstructConfig | None = None,
     progress: Progress = no_progress,
 ) -> ReconstructResult:
+    with single_threaded_libraries():
+        return _run(video, rvm, camera, out, masks, features, seg, config, progress)
+
+
+def _run(video, rvm, camera, out, masks, features, seg, config, progress) -> ReconstructResult:
     config = config or ReconstructConfig()
     given = [
         name for name, v in (("--seg", seg), ("--masks", masks), ("--features", features)) if v
@@ -285,6 +295,7 @@ def run(
     cpu_start = _cpu_seconds()
     seconds: dict[str, float] = {}
     model = _load_model(rvm)
+    seconds["load model"] = time.perf_counter() - start
     cam = read_camera(camera)
     if not (video.is_file() or video.is_dir()):
         raise InputError(video, "no such video file or frame folder")
@@ -319,16 +330,25 @@ def run(
             )
             chunk: list[FrameFeatures] = []
             frame_size = None
-            stream = _VideoStream(video)
+            stream = _VideoStream(video, yuv=True)
             fps = stream.fps
-            for frame, frame_size in _stream_features(stream, folder, model, config):
-                chunk.append(frame)
-                if len(chunk) == config.chunk_frames:
-                    track.add(model, FeatureSet.from_frames(chunk, frame_size, fps or 0.0))
-                    chunk = []
-                    progress(track.n_frames, None, "reconstruct")
-            if chunk:
-                track.add(model, FeatureSet.from_frames(chunk, frame_size, fps or 0.0))
+            # Each chunk's descriptors and regression run in a thread of their own, so the
+            # main thread goes on reading ffmpeg's pipe (and the workers computing features)
+            # meanwhile; chunks are added to the track in order.
+            regressed: deque = deque()
+            with ThreadPoolExecutor(1, thread_name_prefix="regress") as regress:
+                for frame, frame_size in _stream_features(stream, folder, model, config):
+                    chunk.append(frame)
+                    if len(chunk) == config.chunk_frames:
+                        regressed.append(regress.submit(_regress, model, chunk, frame_size, fps))
+                        chunk = []
+                    while regressed and regressed[0].done():
+                        track.extend(regressed.popleft().result())
+                        progress(track.n_frames, None, "reconstruct")
+                if chunk:
+                    regressed.append(regress.submit(_regress, model, chunk, frame_size, fps))
+                while regressed:
+                    track.extend(regressed.popleft().result())
     seconds["features+regression"] = time.perf_counter() - start
     if track.n_frames == 0:
         raise InputError(video, "the video has no frames")
@@ -337,6 +357,7 @@ def run(
         raise InputError(video, "the video's frame rate is unknown (an image folder?)")
 
     motion, filled, no_person, corrected = _poses(track, model, cam, 1.0 / fps, config, video)
+    seconds["poses"] = time.perf_counter() - start - seconds["features+regression"]
     write_bvh(out, motion)
     seconds["total"] = time.perf_counter() - start
     seconds["cpu"] = _cpu_seconds() - cpu_start
