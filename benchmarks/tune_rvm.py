@@ -3,14 +3,15 @@
     python benchmarks/tune_rvm.py --clips /work/data/pose720/train --val-styles old,sad \
         --variant kind=fc+hog --variant kind=fc+hog,hog_mode=block --variant kind=silhouette
 
-Clips whose style (the third part of dataset-1_<motion>_<style>_001) is in --val-styles
-validate; the rest train. Each variant is `key=value,...` over DescriptorConfig and
-RegressorConfig fields. Prints per variant: mean absolute angle error (degrees, wrapped, over
-the regressed rotation channels, from the pose vectors' (sin, cos) pairs) on the validation
-and training frames, PA-MPJPE on the validation frames (mm, over the limbs' joints and the
-head, after a similarity Procrustes per frame, the pose vectors decoded to motions),
-relevant vectors, and times. With --smooth S1,S2 (seconds) the validation predictions are
-also scored after reconstruct's temporal prior (mirrorfit.reconstruct.smooth, per clip).
+Clips whose style (the third part of dataset-1_<motion>_<style>_001) is in --val-styles,
+or whose motion (the second part) is in --val-motions, validate; the rest train. Each
+variant is `key=value,...` over DescriptorConfig and RegressorConfig fields. Prints per
+variant: mean absolute angle error (degrees, wrapped, over the regressed rotation channels,
+from the pose vectors' (sin, cos) pairs) on the validation and training frames, PA-MPJPE on
+the validation frames (mm, over the limbs' joints and the head, after a similarity
+Procrustes per frame, the pose vectors decoded to motions), relevant vectors, and times.
+With --smooth S1,S2 (seconds) the validation predictions are also scored after reconstruct's
+temporal prior (mirrorfit.reconstruct.smooth, per clip).
 """
 
 import argparse
@@ -129,6 +130,9 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--clips", type=Path, required=True)
     parser.add_argument("--val-styles", default="old,sad")
+    parser.add_argument(
+        "--val-motions", default="", help="clips of these motions validate too (e.g. call,slash)"
+    )
     parser.add_argument("--variant", action="append", default=[])
     parser.add_argument("--max-clips", type=int, default=0)
     parser.add_argument("--train-step", type=int, default=1, help="every so many frames")
@@ -139,8 +143,9 @@ def main() -> None:
     folders = sorted(p.parent for p in args.clips.glob(f"*/{args.features_name}"))
     if args.max_clips:
         folders = folders[: args.max_clips]
-    styles = set(args.val_styles.split(","))
-    val = [f for f in folders if f.name.split("_")[2] in styles]
+    styles = set(filter(None, args.val_styles.split(",")))
+    motions = set(filter(None, args.val_motions.split(",")))
+    val = [f for f in folders if f.name.split("_")[2] in styles or f.name.split("_")[1] in motions]
     train = [f for f in folders if f not in val]
     t0 = time.perf_counter()
     train_items, val_items = (

@@ -72,7 +72,8 @@ def test_rvm_recovers_a_sparse_function_with_shared_relevance_vectors():
 def test_rank_one_updates_agree_with_a_fresh_posterior():
     x, _, noisy = sparse_problem(seed=2, noise=0.2)
     rvm = RVMRegressor(width=0.7)
-    phi = rvm._design(x, x, 0.7, True)
+    rvm.part_sizes_, rvm.block_widths_ = np.array([x.shape[1]]), np.array([0.7])
+    phi = rvm._design(x, x, np.zeros(len(x), np.int64), True)
     ys = (noisy - noisy.mean(0)) / noisy.std(0)
     fast = _FastRVM(phi.T @ phi, phi.T @ ys, float(np.sum(ys * ys)), len(x), 1e-9, 10**9)
     fast.run(120)  # adds, re-estimates and deletes without any refresh
@@ -135,3 +136,27 @@ def test_part_scale_lets_a_narrow_part_count_and_round_trips():
     assert errors["median"] < 0.5 * errors["none"]
     with pytest.raises(ValueError, match="add up"):
         RVMRegressor(part_scale="median").fit(x, y, parts=[2, 3])
+
+
+def test_kernels_of_each_part_alone_fit_an_additive_target_from_few_frames():
+    # The target adds a function of part a and one of part b. 150 frames cover each part's
+    # two dimensions densely but the four together sparsely: the whole descriptor's kernel
+    # alone interpolates badly, a kernel of each part alone beside it adds what each says.
+    rng = np.random.default_rng(7)
+    x_train, x_test = rng.uniform(-1, 1, (150, 4)), rng.uniform(-1, 1, (300, 4))
+
+    def target(x):
+        return np.sin(2 * x[:, 0]) + np.cos(2 * x[:, 3])
+
+    noisy = target(x_train) + rng.normal(0, 0.05, len(x_train))
+    errors = {}
+    for combine in ("product", "parts"):
+        model = RVMRegressor(n_basis=100, part_scale="median", part_kernel=combine)
+        model.fit(x_train, noisy, parts=[2, 2])
+        errors[combine] = np.sqrt(np.mean((model.predict(x_test)[:, 0] - target(x_test)) ** 2))
+        restored = RVMRegressor.from_arrays(model.get_params(), model.to_arrays())
+        np.testing.assert_array_equal(restored.predict(x_test), model.predict(x_test))
+    assert set(model.relevance_blocks_) == {0, 1, 2}  # parts' kernels are chosen
+    assert errors["parts"] < 0.5 * errors["product"]
+    with pytest.raises(ValueError, match="part_kernel"):
+        RVMRegressor(part_kernel="max").fit(x_train, noisy)

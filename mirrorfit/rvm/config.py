@@ -74,6 +74,8 @@ class RegressorConfig:
     kmeans_iter: int = 15  # Lloyd iterations of the basis selection
     part_scale: str = "median"  # median: each descriptor part (FC, HOG, box; shape contexts,
     # box) divided by its own median distance before the kernel | none: the parts as they are
+    part_kernel: str = "product"  # product: one Gaussian of the whole descriptor per basis
+    # frame (a product over its parts) | parts: and one Gaussian per part alone, all candidates
     output_scale: str = "root"  # root: (sin, cos) values as they are, the root's position and
     # depth divided by their spread, all sharing one noise level | all: every output by its spread
 
@@ -84,6 +86,8 @@ class RegressorConfig:
             raise ConfigError(f"regressor.kernel: {self.kernel!r} is not gaussian or linear")
         if self.part_scale not in PART_SCALES:
             raise ConfigError(f"regressor.part_scale: {self.part_scale!r} is not none or median")
+        if self.part_kernel not in ("product", "parts"):
+            raise ConfigError(f"regressor.part_kernel: {self.part_kernel!r} is not product/parts")
         if self.n_basis < 1 or self.max_iter < 1 or self.refresh_every < 1:
             raise ConfigError("regressor: n_basis, max_iter and refresh_every must be >= 1")
         if self.width < 0 or self.width_scale <= 0 or self.tol < 0:

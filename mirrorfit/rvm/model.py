@@ -75,5 +75,6 @@ def make_regressor(config: TrainRVMConfig) -> RVMRegressor:
         refresh_every=r.refresh_every,
         kmeans_iter=r.kmeans_iter,
         part_scale=r.part_scale,
+        part_kernel=r.part_kernel,
         random_state=config.seed,
     )

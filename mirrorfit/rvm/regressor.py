@@ -27,6 +27,7 @@ from mirrorfit.skeleton.pose_vector import NotFittedError
 
 KERNELS = ("gaussian", "linear")
 PART_SCALES = ("none", "median")
+PART_KERNELS = ("product", "parts")
 DESIGN_CHUNK = 4096  # rows of the design matrix formed at a time
 
 
@@ -46,11 +47,18 @@ class RVMRegressor:
     rows before the kernel, so the Gaussian is a product of one Gaussian per part, each as
     wide as its own part's spread (otherwise the part with the widest distances sets the
     kernel alone: the 4 box values spread ~8x less than the unit-length histograms);
-    random_state: seed.
+    part_kernel: "product", one Gaussian of the whole (scaled) descriptor per basis frame,
+    which is the product of one Gaussian per part: a basis frame counts only where every part
+    is alike; or "parts": besides that, one Gaussian of each part alone per basis frame (each
+    as wide as width_scale times its part's median basis distance), all candidates of one
+    sparse Bayesian selection, so the regression can add what each part says apart and
+    compose poses not seen whole (gaussian kernel, more than one part); random_state: seed.
 
-    After `fit`: relevance_ (indices into basis_ of the kept basis functions), n_relevant_,
+    After `fit`: relevance_ (indices of the kept basis functions), n_relevant_,
     basis_ (S, D), basis_index_ (training rows they came from), relevance_vectors_
-    (n_relevant_, D), weights_ (n_relevant_ + bias, V), intercept_used_ (bias kept),
+    (n_relevant_, D), relevance_blocks_ (n_relevant_,: 0 the whole descriptor's kernel, p
+    part p's alone; relevance_ counts candidates as block x S + basis row), block_widths_,
+    weights_ (n_relevant_ + bias, V), intercept_used_ (bias kept),
     width_, noise_std_ (V,), alpha_, n_iter_, converged_, fit_seconds_ (dict of phases),
     column_scale_ (D,): what each column is multiplied by before the kernel (ones for
     part_scale "none"); basis_ and relevance_vectors_ are in those scaled units.
@@ -69,6 +77,7 @@ class RVMRegressor:
         refresh_every: int = 25,
         kmeans_iter: int = 15,
         part_scale: str = "none",
+        part_kernel: str = "product",
         random_state: int = 0,
     ):
         self.n_basis = n_basis
@@ -81,6 +90,7 @@ class RVMRegressor:
         self.refresh_every = refresh_every
         self.kmeans_iter = kmeans_iter
         self.part_scale = part_scale
+        self.part_kernel = part_kernel
         self.random_state = random_state
 
     # --- design matrix -------------------------------------------------------
@@ -91,11 +101,30 @@ class RVMRegressor:
             return np.exp(d2 * (-0.5 / (width * width)))
         return np.sqrt(d2)
 
-    def _design(self, x: np.ndarray, vectors: np.ndarray, width: float, bias: bool) -> np.ndarray:
+    def _block_columns(self) -> list[slice]:
+        """The descriptor columns of each block of basis functions: the whole descriptor,
+        then (part_kernel "parts") each part's own columns."""
+        blocks = [slice(None)]
+        if self.part_kernel == "parts" and len(self.part_sizes_) > 1:
+            edges = np.concatenate([[0], np.cumsum(self.part_sizes_)])
+            blocks += [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+        return blocks
+
+    def _design(
+        self, x: np.ndarray, vectors: np.ndarray, blocks: np.ndarray, bias: bool
+    ) -> np.ndarray:
+        """(n, len(vectors) + bias): basis function j is vectors[j]'s kernel over the
+        columns of its block blocks[j] (0: the whole descriptor), with that block's width."""
         phi = np.empty((len(x), len(vectors) + int(bias)))
+        columns = self._block_columns()
         for start in range(0, len(x), DESIGN_CHUNK):
             rows = slice(start, start + DESIGN_CHUNK)
-            phi[rows, : len(vectors)] = self._kernel(x[rows], vectors, width)
+            for b in np.unique(blocks):
+                which = np.flatnonzero(blocks == b)
+                cols = columns[b]
+                phi[rows, which] = self._kernel(
+                    x[rows, cols], vectors[which][:, cols], self.block_widths_[b]
+                )
         if bias:
             phi[:, -1] = 1.0
         return phi
@@ -120,6 +149,8 @@ class RVMRegressor:
             raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, not {self.kernel!r}")
         if self.part_scale not in PART_SCALES:
             raise ValueError(f"part_scale must be none or median, not {self.part_scale!r}")
+        if self.part_kernel not in PART_KERNELS:
+            raise ValueError(f"part_kernel must be product or sum, not {self.part_kernel!r}")
         if self.n_basis < 1:
             raise ValueError("n_basis must be at least 1")
         X = np.asarray(X, dtype=np.float64)
@@ -133,6 +164,7 @@ class RVMRegressor:
         seconds = {}
         t0 = time.perf_counter()
         self.column_scale_ = self._column_scale(X, parts)
+        self.part_sizes_ = np.array([X.shape[1]] if parts is None else list(parts), np.int64)
         X = X * self.column_scale_
         self.basis_index_ = self._choose_basis(X)
         self.basis_ = X[self.basis_index_]
@@ -140,6 +172,13 @@ class RVMRegressor:
 
         t0 = time.perf_counter()
         self.width_ = self._choose_width()
+        self.block_widths_ = np.array(
+            [self.width_] + [self._choose_width(c) for c in self._block_columns()[1:]]
+        )
+        n_blocks = len(self.block_widths_)
+        n_basis = len(self.basis_)
+        candidates = np.tile(self.basis_, (n_blocks, 1))
+        candidate_blocks = np.repeat(np.arange(n_blocks), n_basis)
         self.y_mean_ = Y.mean(axis=0)
         spread = Y.std(axis=0)
         spread = np.where(spread > 1e-12 * max(1.0, np.abs(Y).max()), spread, 1.0)
@@ -148,7 +187,8 @@ class RVMRegressor:
             spread = np.where(y_scale > 0, y_scale, spread)
         self.y_scale_ = spread
         Ys = (Y - self.y_mean_) / self.y_scale_
-        phi = self._design(X, self.basis_, self.width_, self.bias)
+        phi = self._design(X, candidates, candidate_blocks, self.bias)
+        del candidates
         gram = phi.T @ phi
         proj = phi.T @ Ys
         del phi
@@ -162,11 +202,11 @@ class RVMRegressor:
         active = np.asarray(fast.active, dtype=np.int64)
         order = np.argsort(active, kind="stable")
         active = active[order]
-        n_basis = len(self.basis_)
-        self.relevance_ = active[active < n_basis]
+        self.relevance_ = active[active < n_blocks * n_basis]
         self.n_relevant_ = int(len(self.relevance_))
-        self.intercept_used_ = bool(self.bias and np.any(active == n_basis))
-        self.relevance_vectors_ = self.basis_[self.relevance_]
+        self.intercept_used_ = bool(self.bias and np.any(active == n_blocks * n_basis))
+        self.relevance_vectors_ = self.basis_[self.relevance_ % n_basis]
+        self.relevance_blocks_ = self.relevance_ // n_basis
         self.weights_ = fast.mu[order] * self.y_scale_
         self.sigma_ = fast.sigma[np.ix_(order, order)]
         self.alpha_ = fast.alpha[order]
@@ -204,8 +244,10 @@ class RVMRegressor:
             start += size
         return scale
 
-    def _choose_width(self) -> float:
-        if self.width is not None:
+    def _choose_width(self, columns: slice = slice(None)) -> float:
+        """The kernel width of a block of columns: width_scale x their median basis distance
+        (the whole descriptor's: `width` when given)."""
+        if self.width is not None and columns == slice(None):
             if self.width <= 0:
                 raise ValueError("width must be positive")
             return float(self.width)
@@ -213,7 +255,7 @@ class RVMRegressor:
         sample = self.basis_
         if len(sample) > 2000:
             sample = sample[rng.choice(len(sample), 2000, replace=False)]
-        return self.width_scale * _median_distance(sample)
+        return self.width_scale * _median_distance(sample[:, columns])
 
     # --- prediction ------------------------------------------------------------
 
@@ -230,7 +272,9 @@ class RVMRegressor:
                 f"X must be (n, {self.relevance_vectors_.shape[1]}), not {np.shape(X)}"
             )
         X = X * self.column_scale_
-        return self._design(X, self.relevance_vectors_, self.width_, self.intercept_used_)
+        return self._design(
+            X, self.relevance_vectors_, self.relevance_blocks_, self.intercept_used_
+        )
 
     def predict(self, X: np.ndarray, return_std: bool = False):
         """Posterior mean (n, V); with return_std also the predictive std (n, V)."""
@@ -257,6 +301,8 @@ class RVMRegressor:
             "y_scale": self.y_scale_,
             "width": np.array(self.width_),
             "column_scale": self.column_scale_,
+            "part_sizes": self.part_sizes_,
+            "block_widths": self.block_widths_,
             "beta": np.array(self.beta_),
             "intercept_used": np.array(self.intercept_used_),
             "n_iter": np.array(self.n_iter_),
@@ -268,7 +314,7 @@ class RVMRegressor:
             k: getattr(self, k)
             for k in (
                 "n_basis", "kernel", "width", "width_scale", "bias", "max_iter", "tol",
-                "refresh_every", "kmeans_iter", "part_scale", "random_state",
+                "refresh_every", "kmeans_iter", "part_scale", "part_kernel", "random_state",
             )
         }  # fmt: skip
 
@@ -278,7 +324,9 @@ class RVMRegressor:
         model.relevance_ = np.asarray(arrays["relevance"], dtype=np.int64)
         model.basis_ = np.asarray(arrays["basis"], dtype=np.float64)
         model.basis_index_ = np.asarray(arrays["basis_index"], dtype=np.int64)
-        model.relevance_vectors_ = model.basis_[model.relevance_]
+        n_basis = len(model.basis_)
+        model.relevance_vectors_ = model.basis_[model.relevance_ % n_basis]
+        model.relevance_blocks_ = model.relevance_ // n_basis
         model.n_relevant_ = int(len(model.relevance_))
         model.weights_ = np.asarray(arrays["weights"], dtype=np.float64)
         model.sigma_ = np.asarray(arrays["sigma"], dtype=np.float64)
@@ -288,6 +336,9 @@ class RVMRegressor:
         model.width_ = float(arrays["width"])
         n_columns = model.basis_.shape[1]  # models before part scaling: all ones
         model.column_scale_ = np.asarray(arrays.get("column_scale", np.ones(n_columns)), float)
+        # Models before part kernels: one part (their kernel is the product's in any case).
+        model.part_sizes_ = np.asarray(arrays.get("part_sizes", [n_columns]), np.int64)
+        model.block_widths_ = np.asarray(arrays.get("block_widths", [model.width_]), float)
         model.beta_ = float(arrays["beta"])
         model.noise_std_ = model.y_scale_ / np.sqrt(model.beta_)
         model.intercept_used_ = bool(arrays["intercept_used"])
