@@ -34,6 +34,25 @@ class RigidConfig:
 
 
 @dataclass
+class LimbConfig:
+    """Limb swing after the rigid correction: arms and legs onto their hand and foot blobs."""
+
+    enabled: bool = False  # off by default until validation says otherwise
+    gate: float = 0.15  # a blob farther than this share of the box height from a part is not it
+    max_swing_deg: float = 45.0  # larger swings are left out (a wrong blob is likelier)
+    share: float = 1.0  # the part of each swing applied (1: the hand onto the blob's ray)
+    legs: bool = True  # feet swing the legs too (else only hands swing the arms)
+
+    def validate(self) -> None:
+        if not 0 < self.share <= 1:
+            raise ConfigError(f"reconstruct.limbs.share must be within (0, 1], got {self.share}")
+        if not 0 < self.gate <= 1:
+            raise ConfigError(f"reconstruct.limbs.gate must be within (0, 1], got {self.gate}")
+        if not 0 < self.max_swing_deg <= 180:
+            raise ConfigError("reconstruct.limbs.max_swing_deg must be within (0, 180]")
+
+
+@dataclass
 class TemporalConfig:
     """The temporal prior: regressed pose vectors smoothed over neighbouring frames."""
 
@@ -53,6 +72,7 @@ class ReconstructConfig:
     workers: int = 2  # threads computing per-frame features and skin blobs
     read_ahead: int = 8  # decoded frames and masks queued ahead of the workers
     rigid: RigidConfig = field(default_factory=RigidConfig)
+    limbs: LimbConfig = field(default_factory=LimbConfig)
     temporal: TemporalConfig = field(default_factory=TemporalConfig)
     seed: int = 0  # nothing is random; kept for the record
 
@@ -64,4 +84,5 @@ class ReconstructConfig:
         if self.read_ahead < 1:
             raise ConfigError("reconstruct.read_ahead must be >= 1")
         self.rigid.validate()
+        self.limbs.validate()
         self.temporal.validate()

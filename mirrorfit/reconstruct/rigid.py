@@ -108,7 +108,8 @@ def fit_shift(
     for _ in range(iterations):
         wz = weights * inv_z * inv_z
         shift = (weights * inv_z) @ residual / max(wz.sum(), 1e-300)
-        error = np.linalg.norm(residual - shift[None] * inv_z[:, None], axis=1)
+        moved = residual - shift[None] * inv_z[:, None]
+        error = np.hypot(moved[:, 0], moved[:, 1])
         weights = 1.0 / (1.0 + (error / huber_norm) ** 2)
     return np.array([shift[0], shift[1], 0.0])
 

@@ -31,6 +31,7 @@ from mirrorfit.io.video import probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.reconstruct.config import ReconstructConfig
 from mirrorfit.reconstruct.fill import frame_ranges, nearest_valid
+from mirrorfit.reconstruct.limbs import swing_limbs
 from mirrorfit.reconstruct.rigid import anchor_points, rigid_shifts, shift_body, skin_anchors
 from mirrorfit.reconstruct.smooth import smooth_vectors
 from mirrorfit.reconstruct.threads import single_threaded_libraries
@@ -399,6 +400,20 @@ def _poses(track: _Track, model, camera: Camera, frame_time: float, config, vide
             skeleton, shift_body(skeleton, motion.values, world_rot, shifts), frame_time
         )
         corrected = int(np.count_nonzero(matched))
+        if config.limbs.enabled:
+            swung, _ = swing_limbs(
+                skeleton,
+                motion.values,
+                anchors,
+                [track.skin_xy[i] for i in good],
+                boxes[good],
+                camera,
+                config.limbs.gate,
+                config.limbs.max_swing_deg,
+                config.limbs.share,
+                ("hand_l", "hand_r") + ("foot_l", "foot_r") * config.limbs.legs,
+            )
+            motion = Motion(skeleton, swung, frame_time)
     # Every frame takes its nearest valid frame's pose (valid frames their own).
     rank = np.searchsorted(good, nearest_valid(valid))
     values = motion.values[rank]

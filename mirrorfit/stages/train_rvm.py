@@ -183,7 +183,8 @@ def run(
         n_frames=int(sum(len(u) for u in usable)),
         n_trained=int(len(targets)),
         n_features=descriptor.n_features_,
-        n_basis=int(len(regressor.basis_)),
+        # Candidates: S basis frames, times 1 + the parts with part_kernel "parts".
+        n_basis=int(len(regressor.basis_) * len(regressor.block_widths_)),
         n_relevant=regressor.n_relevant_,
         converged=regressor.converged_,
         skin=skin is not None,
