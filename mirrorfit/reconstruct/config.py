@@ -37,10 +37,13 @@ class RigidConfig:
 class LimbConfig:
     """Limb swing after the rigid correction: arms and legs onto their hand and foot blobs."""
 
-    enabled: bool = False  # off by default until validation says otherwise
-    gate: float = 0.15  # a blob farther than this share of the box height from a part is not it
-    max_swing_deg: float = 45.0  # larger swings are left out (a wrong blob is likelier)
-    share: float = 1.0  # the part of each swing applied (1: the hand onto the blob's ray)
+    # Validated inside the train split (fc+hog, S = 1500; docs/bench_pose.md): PA-MPJPE
+    # 58.9 -> 53.7 mm with styles old+sad held out, 112.3 -> 106.3 mm with giant+musical and
+    # six motions held out; the angle error unchanged (6.05 -> 6.06, 11.23 -> 11.18 deg).
+    enabled: bool = True
+    gate: float = 0.25  # a blob farther than this share of the box height from a part is not it
+    max_swing_deg: float = 90.0  # larger swings are left out (a wrong blob is likelier)
+    share: float = 0.5  # the part of each swing applied (1: onto the ray; validation: 1 worse)
     legs: bool = True  # feet swing the legs too (else only hands swing the arms)
 
     def validate(self) -> None:

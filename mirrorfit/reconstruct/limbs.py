@@ -24,36 +24,36 @@ PIVOT_ROLES = {"hand_l": "upper_arm_l", "hand_r": "upper_arm_r", "foot_l": "thig
                "foot_r": "thigh_r"}  # fmt: skip
 
 
-def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation (3, 3) taking direction a onto direction b."""
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
+def _rotations_between(a: np.ndarray, b: np.ndarray) -> Rotation:
+    """The smallest rotations taking directions a (N, 3) onto directions b (N, 3)."""
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=1, keepdims=True)
     axis = np.cross(a, b)
-    sin = np.linalg.norm(axis)
-    cos = float(np.dot(a, b))
-    if sin < 1e-12:
-        return np.eye(3)
-    return Rotation.from_rotvec(axis / sin * np.arctan2(sin, cos)).as_matrix()
+    sin = np.linalg.norm(axis, axis=1)
+    cos = np.einsum("ij,ij->i", a, b)
+    angle = np.arctan2(sin, cos)
+    unit = np.divide(axis, sin[:, None], out=np.zeros_like(axis), where=sin[:, None] > 1e-12)
+    return Rotation.from_rotvec(unit * angle[:, None])
 
 
-def _target_on_ray(
+def _targets_on_rays(
     pivot: np.ndarray, point: np.ndarray, origin: np.ndarray, ray: np.ndarray
 ) -> np.ndarray:
-    """The point of the ray (origin + t ray, t > 0) at the limb's length from the pivot,
-    nearest the limb's current end; where the ray passes beyond reach, its nearest point
-    pulled in to that length."""
-    radius = np.linalg.norm(point - pivot)
-    ray = ray / np.linalg.norm(ray)
-    along = float(np.dot(pivot - origin, ray))
-    closest = origin + along * ray
-    gap2 = float(np.sum((closest - pivot) ** 2))
-    if gap2 >= radius * radius:
-        return pivot + radius * (closest - pivot) / max(np.sqrt(gap2), 1e-12)
-    half = np.sqrt(radius * radius - gap2)
-    candidates = [origin + t * ray for t in (along - half, along + half) if t > 0]
-    if not candidates:
-        return point
-    return min(candidates, key=lambda c: float(np.sum((c - point) ** 2)))
+    """(N, 3): per limb, the point of its ray (origin + t ray, t > 0) at the limb's length
+    from the pivot, nearest the limb's current end; where the ray passes beyond reach, its
+    nearest point pulled in to that length."""
+    radius = np.linalg.norm(point - pivot, axis=1)
+    ray = ray / np.linalg.norm(ray, axis=1, keepdims=True)
+    along = np.einsum("ij,ij->i", pivot - origin, ray)
+    closest = origin + along[:, None] * ray
+    gap = np.linalg.norm(closest - pivot, axis=1)
+    reach = pivot + (radius / np.maximum(gap, 1e-12))[:, None] * (closest - pivot)
+    half = np.sqrt(np.maximum(radius**2 - gap**2, 0.0))
+    near, far = (origin + (along + sign * half)[:, None] * ray for sign in (-1.0, 1.0))
+    near_first = np.sum((near - point) ** 2, axis=1) <= np.sum((far - point) ** 2, axis=1)
+    near_first &= along - half > 0  # the nearer crossing must lie in front of the camera
+    on_ray = np.where(near_first[:, None], near, far)
+    return np.where((gap >= radius)[:, None], reach, on_ray)
 
 
 def swing_limbs(
@@ -84,56 +84,55 @@ def swing_limbs(
     world_pos, world_rot = forward_kinematics(skeleton, out)
     points = anchor_points(anchors, world_pos, world_rot)  # (F, P, 3)
     pixels, depth = camera.project(points)
-    k_inv = np.linalg.inv(camera.K)
-    origin = camera.center
-    starts = skeleton.channel_start()
-    n_swung = 0
+    # Blobs to parts per frame (as the rigid step), then every matched limb at once.
+    matches = []  # (frame, part, blob pixel)
     for f in range(len(out)):
         centres = np.asarray(blobs[f], dtype=np.float64).reshape(-1, 2)
         if len(centres) == 0 or boxes[f, 3] <= 0:
             continue
         visible = np.flatnonzero(depth[f] > 0)
-        parts, found = assign_blobs(pixels[f, visible], centres, gate * boxes[f, 3])
-        matched = dict(zip(visible[parts].tolist(), found.tolist(), strict=True))
-        for p, pivot_joint in swung_parts:
-            if p not in matched:
-                continue
-            ideal = undistort_pixels(camera, centres[matched[p]])
-            ray = camera.R.T @ (k_inv @ np.array([ideal[0], ideal[1], 1.0]))
-            pivot = world_pos[f, pivot_joint]
-            target = _target_on_ray(pivot, points[f, p], origin, ray)
-            swing = _rotation_between(points[f, p] - pivot, target - pivot)
-            angle = np.degrees(np.arccos(np.clip((np.trace(swing) - 1) / 2, -1, 1)))
-            if angle > max_swing_deg or angle < 1e-6:
-                continue
-            if share < 1.0:
-                swing = Rotation.from_matrix(swing).as_rotvec() * share
-                swing = Rotation.from_rotvec(swing).as_matrix()
-            parent = skeleton.parents[pivot_joint]
-            parent_rot = world_rot[f, parent] if parent >= 0 else np.eye(3)
-            local = parent_rot.T @ swing @ world_rot[f, pivot_joint]
-            _, _, order = joint_channels(skeleton, out[f : f + 1], pivot_joint)
-            names = skeleton.channels[pivot_joint]
-            columns = [starts[pivot_joint] + i for i, c in enumerate(names)
-                       if c in ROTATION_CHANNELS]  # fmt: skip
-            out[f, columns] = _nearest_euler(local, order, out[f, columns])
-            n_swung += 1
+        parts_found, found = assign_blobs(pixels[f, visible], centres, gate * boxes[f, 3])
+        matches += [(f, visible[i], centres[j]) for i, j in zip(parts_found, found, strict=True)]
+    starts = skeleton.channel_start()
+    k_inv = np.linalg.inv(camera.K)
+    n_swung = 0
+    for p, pivot_joint in swung_parts:
+        chosen = [(f, xy) for f, part, xy in matches if part == p]
+        if not chosen:
+            continue
+        frames = np.array([f for f, _ in chosen])
+        ideal = undistort_pixels(camera, np.array([xy for _, xy in chosen]))
+        rays = np.c_[ideal, np.ones(len(ideal))] @ k_inv.T @ camera.R  # world directions
+        pivot, end = world_pos[frames, pivot_joint], points[frames, p]
+        target = _targets_on_rays(pivot, end, camera.center[None], rays)
+        swing = _rotations_between(end - pivot, target - pivot)
+        angle = np.degrees(swing.magnitude())
+        ok = (angle <= max_swing_deg) & (angle > 1e-6)
+        if not ok.any():
+            continue
+        frames = frames[ok]
+        swing = Rotation.from_rotvec(swing.as_rotvec()[ok] * share).as_matrix()
+        parent = skeleton.parents[pivot_joint]
+        parent_rot = world_rot[frames, parent] if parent >= 0 else np.eye(3)[None]
+        local = np.swapaxes(parent_rot, 1, 2) @ swing @ world_rot[frames, pivot_joint]
+        _, _, order = joint_channels(skeleton, out[:1], pivot_joint)
+        names = skeleton.channels[pivot_joint]
+        columns = [starts[pivot_joint] + i for i, c in enumerate(names)
+                   if c in ROTATION_CHANNELS]  # fmt: skip
+        out[np.ix_(frames, columns)] = _nearest_euler(local, order, out[np.ix_(frames, columns)])
+        n_swung += len(frames)
     return out, n_swung
 
 
 def _nearest_euler(rotation: np.ndarray, order: str, previous: np.ndarray) -> np.ndarray:
-    """Euler angles (degrees) of `rotation` in `order`, of its two equivalent triples (three
-    distinct axes: (a, b, c) and (a + 180, 180 - b, c + 180)) the one nearer `previous`,
-    each angle moved by whole turns next to its previous value (Euler-angle errors and
-    the BVH's continuity see the same pose as the same angles)."""
+    """Euler angles (N, 3) degrees of rotations (N, 3, 3) in `order`, of the two equivalent
+    triples (three distinct axes: (a, b, c) and (a + 180, 180 - b, c + 180)) the one nearer
+    `previous` (N, 3), each angle moved by whole turns next to its previous value
+    (Euler-angle errors and the BVH's continuity see the same pose as the same angles)."""
     angles = Rotation.from_matrix(rotation).as_euler(order, degrees=True)
     options = [angles]
     if len(order) == 3 and len(set(order)) == 3:
-        options.append(np.array([angles[0] + 180.0, 180.0 - angles[1], angles[2] + 180.0]))
-    best = None
-    for option in options:
-        near = previous + (option - previous + 180.0) % 360.0 - 180.0
-        cost = float(np.sum(np.abs(near - previous)))
-        if best is None or cost < best[0]:
-            best = (cost, near)
-    return best[1]
+        options.append(np.stack([angles[:, 0] + 180, 180 - angles[:, 1], angles[:, 2] + 180], 1))
+    near = [previous + (o - previous + 180.0) % 360.0 - 180.0 for o in options]
+    cost = np.stack([np.abs(n - previous).sum(axis=1) for n in near])
+    return np.stack(near)[np.argmin(cost, axis=0), np.arange(len(previous))]
