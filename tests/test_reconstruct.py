@@ -15,6 +15,7 @@ from mirrorfit.io.bvh import read_bvh, write_bvh
 from mirrorfit.io.masks import mask_indices, write_mask
 from mirrorfit.reconstruct.config import ReconstructConfig
 from mirrorfit.skeleton.procedural import generate
+from mirrorfit.skeleton.roles import find_roles
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -107,16 +108,25 @@ def test_features_give_the_same_poses_as_masks(trained, tmp_path):
 
 
 def test_the_rigid_correction_moves_the_body_but_not_its_angles(trained, tmp_path):
-    a, b = tmp_path / "rigid.bvh", tmp_path / "plain.bvh"
-    assert reconstruct(trained, a).exit_code == 0
+    a, b, c = tmp_path / "rigid.bvh", tmp_path / "plain.bvh", tmp_path / "swung.bvh"
+    no_swing = tmp_path / "no_swing.toml"
+    no_swing.write_text("[reconstruct.limbs]\nenabled = false\n")
+    assert reconstruct(trained, a, "--config", no_swing).exit_code == 0
     assert reconstruct(trained, b, "--no-rigid").exit_code == 0
-    moved, plain = read_bvh(a), read_bvh(b)
+    assert reconstruct(trained, c).exit_code == 0  # the defaults: rigid, then limb swing
+    moved, plain, swung = read_bvh(a), read_bvh(b), read_bvh(c)
     sk = moved.skeleton
     starts = sk.channel_start()
     rotation = np.array([c.endswith("rotation") for ch in sk.channels for c in ch])
     assert np.allclose(moved.values[:, rotation], plain.values[:, rotation])
     root = starts[0] + np.arange(3)
     assert np.abs(moved.values[:, root] - plain.values[:, root]).max() > 0
+    # The limb swing turns upper arms and thighs only, the rest as the rigid correction left it.
+    roles = find_roles(sk)
+    pivots = [roles[r] for r in ("upper_arm_l", "upper_arm_r", "thigh_l", "thigh_r")]
+    swing_columns = {starts[j] + k for j in pivots for k in range(len(sk.channels[j]))}
+    changed = set(np.flatnonzero(np.any(np.abs(swung.values - moved.values) > 1e-6, axis=0)))
+    assert changed and changed <= swing_columns
 
 
 def test_frames_without_a_person_are_named_and_filled(trained, tmp_path):
