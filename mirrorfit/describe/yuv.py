@@ -121,3 +121,4 @@ class VideoFrames:
 
     def close(self) -> None:
         self._frames.close()
+        self._reader.close()  # also when no frame was read (the generator above never ran)

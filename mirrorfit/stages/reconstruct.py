@@ -111,12 +111,16 @@ class _VideoStream:
         if path.is_dir():
             self._frames = read_frames(path)
             return
-        video = VideoFrames(path, yuv=yuv)
-        self.fps = video.fps
-        self._frames = iter(video)
+        self._video = VideoFrames(path, yuv=yuv)
+        self.fps = self._video.fps
+        self._frames = iter(self._video)
 
     def __iter__(self) -> Iterator[np.ndarray | YuvFrame]:
         return self._frames
+
+    def close(self) -> None:
+        if hasattr(self, "_video"):
+            self._video.close()
 
 
 def _regress(
@@ -295,9 +299,16 @@ def _run(video, rvm, camera, out, masks, features, seg, config, progress) -> Rec
     start = time.perf_counter()
     cpu_start = _cpu_seconds()
     seconds: dict[str, float] = {}
-    model = _load_model(rvm)
-    seconds["load model"] = time.perf_counter() - start
-    cam = read_camera(camera)
+    # From masks, ffmpeg starts decoding (in its own process) while the model loads.
+    early = _VideoStream(video, yuv=True) if masks is not None and video.is_file() else None
+    try:
+        model = _load_model(rvm)
+        seconds["load model"] = time.perf_counter() - start
+        cam = read_camera(camera)
+    except BaseException:
+        if early is not None:
+            early.close()
+        raise
     if not (video.is_file() or video.is_dir()):
         raise InputError(video, "no such video file or frame folder")
     fps = None
@@ -331,7 +342,7 @@ def _run(video, rvm, camera, out, masks, features, seg, config, progress) -> Rec
             )
             chunk: list[FrameFeatures] = []
             frame_size = None
-            stream = _VideoStream(video, yuv=True)
+            stream = early or _VideoStream(video, yuv=True)
             fps = stream.fps
             # Each chunk's descriptors and regression run in a thread of their own, so the
             # main thread goes on reading ffmpeg's pipe (and the workers computing features)
