@@ -34,6 +34,28 @@ class RigidConfig:
 
 
 @dataclass
+class LimbConfig:
+    """Limb swing after the rigid correction: arms and legs onto their hand and foot blobs."""
+
+    # Validated inside the train split (fc+hog, S = 1500; docs/bench_pose.md): PA-MPJPE
+    # 58.9 -> 53.7 mm with styles old+sad held out, 112.3 -> 106.3 mm with giant+musical and
+    # six motions held out; the angle error unchanged (6.05 -> 6.06, 11.23 -> 11.18 deg).
+    enabled: bool = True
+    gate: float = 0.25  # a blob farther than this share of the box height from a part is not it
+    max_swing_deg: float = 90.0  # larger swings are left out (a wrong blob is likelier)
+    share: float = 0.5  # the part of each swing applied (1: onto the ray; validation: 1 worse)
+    legs: bool = True  # feet swing the legs too (else only hands swing the arms)
+
+    def validate(self) -> None:
+        if not 0 < self.share <= 1:
+            raise ConfigError(f"reconstruct.limbs.share must be within (0, 1], got {self.share}")
+        if not 0 < self.gate <= 1:
+            raise ConfigError(f"reconstruct.limbs.gate must be within (0, 1], got {self.gate}")
+        if not 0 < self.max_swing_deg <= 180:
+            raise ConfigError("reconstruct.limbs.max_swing_deg must be within (0, 180]")
+
+
+@dataclass
 class TemporalConfig:
     """The temporal prior: regressed pose vectors smoothed over neighbouring frames."""
 
@@ -49,10 +71,11 @@ class TemporalConfig:
 
 @dataclass
 class ReconstructConfig:
-    chunk_frames: int = 256  # frames regressed by one matrix product
+    chunk_frames: int = 32  # frames regressed together (in a thread beside the features)
     workers: int = 2  # threads computing per-frame features and skin blobs
     read_ahead: int = 8  # decoded frames and masks queued ahead of the workers
     rigid: RigidConfig = field(default_factory=RigidConfig)
+    limbs: LimbConfig = field(default_factory=LimbConfig)
     temporal: TemporalConfig = field(default_factory=TemporalConfig)
     seed: int = 0  # nothing is random; kept for the record
 
@@ -64,4 +87,5 @@ class ReconstructConfig:
         if self.read_ahead < 1:
             raise ConfigError("reconstruct.read_ahead must be >= 1")
         self.rigid.validate()
+        self.limbs.validate()
         self.temporal.validate()
