@@ -17,6 +17,7 @@ coloured sweeps run colour by colour in parallel.
 """
 
 import math
+import weakref
 
 import numpy as np
 import taichi as ti
@@ -48,73 +49,125 @@ def _finite3(p):
     return ok
 
 
-@ti.data_oriented
-class XPBDSolver:
-    """Upload a garment and its capsules once; per frame, `set_pose_track` then `simulate`.
+# The engine's runtime sizes (`size`) and constants (`real`): read by the kernels, so that
+# one compiled engine serves any garment, body and parameters that fit its fields.
+(
+    _VERTICES, _CAPSULES, _ATTACH, _TETHER, _STRETCH, _LIMIT, _BEND, _CONTACT, _INFLUENCES,
+    _DAMPING_JOINT, _GRID,
+) = range(11)  # fmt: skip
+_N_SIZES = _GRID + 3  # the grid's three extents
+_BODY_DEPTH, _CONTACT_KEEP, _SPACING, _ORIGIN = range(4)
+_N_REALS = _ORIGIN + 3
+# Least capacities: every shipped garment and body fits one engine, so that a process (and
+# Taichi's offline cache across processes) compiles the kernels once.
+_FLOORS = {
+    "vertices": 4096,
+    "stretch": 16384,
+    "bend": 16384,
+    "limit": 4096,
+    "attach": 256,
+    "tether": 4096,
+    "capsules": 32,
+    "contact": 128,
+    "rows": 64,
+    "joints": 128,
+    "influences": 128,
+    "bind": 16384,
+    "grid": 1 << 21,  # nodes of the body's signed-distance grid (flat)
+}
 
-    Everything is in metres and seconds. Joint poses are world positions and rotations of the
-    skeleton's joints (the ones that carry capsules and attachments).
+
+def _capacity(kind: str, n: int) -> int:
+    return max(_FLOORS[kind], 1 << max(int(n) - 1, 0).bit_length())
+
+
+@ti.func
+def _coulomb(p, start, carried, n, limit):
+    # Coulomb friction: of the vertex's slide along the surface (normal n) since `start`,
+    # relative to the surface's own motion `carried`, up to `limit` is undone.
+    rel = (p - start) - carried
+    tangent = rel - rel.dot(n) * n
+    slide = tangent.norm()
+    out = p
+    if slide > 1e-12:
+        if slide <= limit:
+            out = p - tangent
+        else:
+            out = p - tangent * (limit / slide)
+    return out
+
+
+def _put(field, array, dtype=np.float32) -> None:
+    """Upload `array` into the leading corner of `field` (zeros elsewhere)."""
+    array = np.asarray(array, dtype)
+    if array.size == 0:
+        return
+    full = np.zeros(field.shape + array.shape[len(field.shape) :], dtype)
+    full[tuple(slice(0, n) for n in array.shape)] = array
+    field.from_numpy(full)
+
+
+_ENGINES: list["_Engine"] = []
+
+
+def _acquire_engine(need: dict, has_body: bool, owner: "XPBDSolver") -> "_Engine":
+    """A free engine of this process whose fields hold `need`, or a new one."""
+    program = id(ti.lang.impl.get_runtime().prog)  # (a ti.init drops every field)
+    _ENGINES[:] = [e for e in _ENGINES if e.program == program]
+    for e in _ENGINES:
+        if e.has_body == has_body and e.owner() is None and e.fits(need):
+            e.owner = weakref.ref(owner)
+            return e
+    e = _Engine({k: _capacity(k, n) for k, n in need.items()}, has_body, program)
+    e.owner = weakref.ref(owner)
+    _ENGINES.append(e)
+    return e
+
+
+@ti.data_oriented
+class _Engine:
+    """The solver's fields, at capacities, and its kernels (compiled once per engine).
+
+    Sizes and constants that differ between garments, bodies and parameters are fields the
+    kernels read (`size`, `real`), never Python values baked into them; only `has_body` is.
     """
 
-    def __init__(
-        self,
-        mesh: GarmentMesh,
-        capsules: Capsules,
-        n_joints: int,
-        params: SolverParams,
-        max_substeps: int = 32,
-        serial: bool | None = None,
-        damping_joint: int | None = None,
-        body_field: BodyField | None = None,
-    ):
-        params.validate()
-        self.params = params
-        self.body_depth = float(params.body_depth)  # (a constant of the kernels)
-        self.mesh = mesh
-        self.n_vertices = mesh.n_vertices
-        self.n_joints = n_joints
-        self.max_substeps = max_substeps
-        self.serial = _is_cpu() if serial is None else serial
-        # Damping acts on velocities relative to this joint's (a body's hips: air moving with the
-        # wearer), or on world velocities when None.
-        self.damping_joint = -1 if damping_joint is None else int(damping_joint)
-        self.stretch_colours = [int(c) for c in mesh.stretch_colours]
-        self.bend_colours = [int(c) for c in mesh.bend_colours]
-        self.n_stretch = len(mesh.stretch)
-        self.n_bend = len(mesh.bend)
-        self.n_attach = len(mesh.attach_vertex)
-        self.n_tether = len(mesh.tether_vertex)
-        self.n_capsules = capsules.n
+    def __init__(self, cap: dict, has_body: bool, program: int):
+        self.cap = cap
+        self.has_body = has_body
+        self.program = program
+        self.owner = lambda: None
 
         def vec(n):
-            return ti.Vector.field(3, ti.f32, max(n, 1))
+            return ti.Vector.field(3, ti.f32, n)
 
         def scalar(n, dtype=ti.f32):
-            return ti.field(dtype, max(n, 1))
+            return ti.field(dtype, n)
 
-        v = self.n_vertices
+        self.size = scalar(_N_SIZES, ti.i32)
+        self.real = scalar(_N_REALS)
+        v = cap["vertices"]
         self.x, self.x_prev, self.v, self.rest = vec(v), vec(v), vec(v), vec(v)
         self.inv_mass = scalar(v)
         self.limit_w = scalar(v)  # inverse mass in the strain-limit sweeps (less in contact)
-        self.stretch_pair = ti.Vector.field(2, ti.i32, max(self.n_stretch, 1))
-        self.stretch_rest, self.stretch_lambda = scalar(self.n_stretch), scalar(self.n_stretch)
-        self.stretch_max = scalar(self.n_stretch)  # strain limit: rest * (1 + limit)
-        self.stretch_guard = scalar(self.n_stretch)  # and the guard after it: rest * (1 + guard)
+        e = cap["stretch"]
+        self.stretch_pair = ti.Vector.field(2, ti.i32, e)
+        self.stretch_rest, self.stretch_lambda = scalar(e), scalar(e)
+        self.stretch_max = scalar(e)  # strain limit: rest * (1 + limit)
+        self.stretch_guard = scalar(e)  # and the guard after it: rest * (1 + guard)
         # The same limit on compression: rest * (1 - limit); the guard's is 0 (none).
-        self.stretch_min, self.stretch_guard_min = scalar(self.n_stretch), scalar(self.n_stretch)
-        self.bend_pair = ti.Vector.field(2, ti.i32, max(self.n_bend, 1))
-        self.bend_rest, self.bend_lambda = scalar(self.n_bend), scalar(self.n_bend)
-        self.n_limit = len(mesh.limit)
-        self.limit_colours = [int(c) for c in mesh.limit_colours]
-        self.limit_pair = ti.Vector.field(2, ti.i32, max(self.n_limit, 1))
-        self.limit_length, self.limit_lambda = scalar(self.n_limit), scalar(self.n_limit)
-        a = self.n_attach
+        self.stretch_min, self.stretch_guard_min = scalar(e), scalar(e)
+        self.bend_pair = ti.Vector.field(2, ti.i32, cap["bend"])
+        self.bend_rest, self.bend_lambda = scalar(cap["bend"]), scalar(cap["bend"])
+        self.limit_pair = ti.Vector.field(2, ti.i32, cap["limit"])
+        self.limit_length, self.limit_lambda = scalar(cap["limit"]), scalar(cap["limit"])
+        a = cap["attach"]
         self.att_vertex, self.att_joint = scalar(a, ti.i32), scalar(a, ti.i32)
         self.att_offset, self.att_target, self.att_lambda = vec(a), vec(a), scalar(a)
-        t = self.n_tether
+        t = cap["tether"]
         self.teth_vertex, self.teth_anchor = scalar(t, ti.i32), scalar(t, ti.i32)
         self.teth_length = scalar(t)
-        k = self.n_capsules
+        k = cap["capsules"]
         self.cap_joint = scalar(k, ti.i32)
         self.cap_la, self.cap_lb = vec(k), vec(k)
         self.cap_ra, self.cap_rb = scalar(k), scalar(k)
@@ -131,201 +184,48 @@ class XPBDSolver:
         # Soft contact: per capsule its pair entries (CSR), the other capsule, whether it is the
         # pair's first member (the closest points are computed in the pair's order), and whether
         # the two can touch within the current frame.
-        pairs = np.asarray(capsules.contact_pairs, np.int64).reshape(-1, 2)
-        if capsules.contact_yield <= 0:
-            pairs = pairs[:0]
-        self.contact_keep = 1.0 - float(capsules.contact_yield)
-        member = np.concatenate([pairs[:, 0], pairs[:, 1]])
-        other = np.concatenate([pairs[:, 1], pairs[:, 0]])
-        first = np.concatenate([np.ones(len(pairs)), np.zeros(len(pairs))])
-        order = np.argsort(member, kind="stable")
-        self.n_contact = len(order)
+        c = cap["contact"]
         self.con_start = scalar(k + 1, ti.i32)
-        self.con_other, self.con_first = scalar(len(order), ti.i32), scalar(len(order), ti.i32)
-        self.con_active = scalar(len(order), ti.i32)
-        self.con_member = scalar(len(order), ti.i32)
-        self.cand = ti.field(ti.i32, (max(v, 1), MAX_CANDIDATES))
-        self.cand_gap = ti.field(ti.f32, (max(v, 1), MAX_CANDIDATES))
+        self.con_other, self.con_first = scalar(c, ti.i32), scalar(c, ti.i32)
+        self.con_active = scalar(c, ti.i32)
+        self.con_member = scalar(c, ti.i32)
+        self.cand = ti.field(ti.i32, (v, MAX_CANDIDATES))
+        self.cand_gap = ti.field(ti.f32, (v, MAX_CANDIDATES))
         self.n_cand = scalar(v, ti.i32)
         # pose[s, j]: joint j at substep boundary s of the current frame, [R | p] as 3x4.
-        self.pose = ti.Matrix.field(3, 4, ti.f32, (max_substeps + 1, max(n_joints, 1)))
+        self.pose = ti.Matrix.field(3, 4, ti.f32, (cap["rows"], cap["joints"]))
         self.guard_events = ti.field(ti.i32, ())
-        self._init_body(body_field if params.body_collider else None)
+        # The skinned-mesh collider (mirrorfit.cloth.body_field); stubs without it.
+        n_infl = cap["influences"] if has_body else 1
+        shape = cap["grid"] if has_body else 8
+        n_bind = cap["bind"] if has_body else 1
+        vb = v if has_body else 1
+        self.bf_sdf = ti.field(ti.f32, shape)
+        self.bf_near = ti.field(ti.i32, shape)
+        self.bf_skin_j = ti.Vector.field(4, ti.i32, n_bind)
+        self.bf_skin_w = ti.Vector.field(4, ti.f32, n_bind)
+        # Per influence: the joint it follows, its transform relative to that joint at the
+        # frame's two ends (lerped between), and its world-from-bind transform now and one
+        # substep ago. Per joint its bind pose (metres).
+        self.infl_joint = ti.field(ti.i32, n_infl)
+        self.infl_rel0 = ti.Matrix.field(3, 4, ti.f32, n_infl)
+        self.infl_rel1 = ti.Matrix.field(3, 4, ti.f32, n_infl)
+        self.infl_now = ti.Matrix.field(3, 4, ti.f32, n_infl)
+        self.infl_prev = ti.Matrix.field(3, 4, ti.f32, n_infl)
+        self.bind_rot = ti.Matrix.field(3, 3, ti.f32, cap["joints"])
+        self.bind_pos = ti.Vector.field(3, ti.f32, cap["joints"])
+        # Per cloth vertex its chart: the skin weights of its body point, whether the body is
+        # near enough to matter this frame, and the blended transform now and one substep ago.
+        self.ch_j = ti.Vector.field(4, ti.i32, vb)
+        self.ch_w = ti.Vector.field(4, ti.f32, vb)
+        self.ch_on = ti.field(ti.i32, vb)
+        self.ch_top = ti.field(ti.i32, vb)  # its dominant influence (-1: none yet)
+        self.bm = ti.Matrix.field(3, 4, ti.f32, vb)
+        self.bm_prev = ti.Matrix.field(3, 4, ti.f32, vb)
+        self.bm_inv = ti.Matrix.field(3, 3, ti.f32, vb)
 
-        def put(field, array, dtype=np.float32):
-            array = np.asarray(array, dtype)
-            if len(array):
-                full = np.zeros((field.shape[0],) + array.shape[1:], dtype)
-                full[: len(array)] = array
-                field.from_numpy(full)
-
-        put(self.inv_mass, mesh.inv_mass)
-        put(self.limit_w, mesh.inv_mass)
-        put(self.rest, mesh.rest)
-        put(self.stretch_pair, mesh.stretch, np.int32)
-        put(self.stretch_rest, mesh.stretch_rest)
-        put(self.stretch_max, mesh.stretch_rest * (1.0 + params.strain_limit))
-        put(self.stretch_guard, mesh.stretch_rest * (1.0 + params.strain_guard))
-        squeeze = params.compression_limit if params.compression_limit > 0 else 1.0  # 0: off
-        put(self.stretch_min, mesh.stretch_rest * (1.0 - squeeze))
-        # (the guard keeps edges from tearing: it leaves compression alone)
-        put(self.bend_pair, mesh.bend, np.int32)
-        put(self.bend_rest, mesh.bend_rest)
-        put(self.limit_pair, mesh.limit, np.int32)
-        put(self.limit_length, mesh.limit_length)
-        put(self.att_vertex, mesh.attach_vertex, np.int32)
-        put(self.att_joint, mesh.attach_joint, np.int32)
-        put(self.att_offset, mesh.attach_offset)
-        put(self.teth_vertex, mesh.tether_vertex, np.int32)
-        put(self.teth_anchor, mesh.tether_anchor, np.int32)
-        put(self.teth_length, mesh.tether_length)
-        put(self.cap_joint, capsules.joint, np.int32)
-        put(self.cap_la, capsules.local_a)
-        put(self.cap_lb, capsules.local_b)
-        put(self.cap_ra, capsules.radius_a)
-        put(self.cap_rb, capsules.radius_b)
-        put(self.cap_ra_now, capsules.radius_a)
-        put(self.cap_rb_now, capsules.radius_b)
-        put(self.con_start, np.searchsorted(member[order], np.arange(k + 1)), np.int32)
-        put(self.con_other, other[order], np.int32)
-        put(self.con_member, member[order], np.int32)
-        put(self.con_first, first[order], np.int32)
-        self._pose_buffer = np.zeros((max_substeps + 1, max(n_joints, 1), 3, 4), np.float32)
-        self._pose_substeps = 0
-        self.set_state(mesh.rest)
-
-    # ----------------------------------------------------------------- host side
-
-    def set_state(self, positions: np.ndarray, velocities: np.ndarray | None = None) -> None:
-        """Place the garment (V, 3) with the given velocities (zero by default)."""
-        x = np.asarray(positions, np.float32).reshape(self.n_vertices, 3)
-        vel = np.zeros_like(x) if velocities is None else np.asarray(velocities, np.float32)
-        self.x.from_numpy(x)
-        self.x_prev.from_numpy(x)
-        self.v.from_numpy(vel.reshape(self.n_vertices, 3))
-
-    def positions(self) -> np.ndarray:
-        return self.x.to_numpy()[: self.n_vertices]
-
-    def velocities(self) -> np.ndarray:
-        return self.v.to_numpy()[: self.n_vertices]
-
-    def set_pose_track(self, world_pos: np.ndarray, world_rot: np.ndarray) -> None:
-        """Joint poses at the frame's substep boundaries: (S + 1, J, 3) and (S + 1, J, 3, 3).
-
-        Row 0 is the pose at the start of the frame, row S the pose at its end.
-        """
-        steps = world_pos.shape[0] - 1
-        if steps < 1 or steps > self.max_substeps:
-            raise ValueError(
-                f"a pose track needs 2 to {self.max_substeps + 1} rows, got {steps + 1}"
-            )
-        self._pose_buffer[: steps + 1, : self.n_joints, :, :3] = world_rot
-        self._pose_buffer[: steps + 1, : self.n_joints, :, 3] = world_pos
-        self.pose.from_numpy(self._pose_buffer)
-        self._pose_substeps = steps
-        if self.has_body:
-            self._upload_influences(world_pos[[0, steps]], world_rot[[0, steps]])
-
-    def simulate(self, dt: float, substeps: int, damping: float | None = None) -> np.ndarray:
-        """Advance one frame of `dt` seconds in `substeps` steps; return positions (V, 3) float32.
-
-        The pose track set last must have `substeps + 1` rows. `damping` overrides the
-        parameter's (e.g. a heavier one while settling).
-        """
-        if substeps != self._pose_substeps:
-            raise ValueError(f"the pose track has {self._pose_substeps} substeps, not {substeps}")
-        p = self.params
-        h = dt / substeps
-        self._gather_candidates(substeps, dt, p.margin)
-        if self.has_body:
-            self._chart(substeps, dt, p.body_margin)
-        decay = math.exp(-(p.damping if damping is None else damping) * h)
-        stretch_alpha = p.stretch_compliance / (h * h)
-        bend_alpha = p.bend_compliance / (h * h)
-        attach_alpha = p.attach_compliance / (h * h)
-        gx, gy, gz = (float(g) for g in p.gravity)
-        if self.serial:
-            limit_on = p.strain_limit > 0
-            self._frame(
-                substeps, h, gx, gy, gz, decay, stretch_alpha, bend_alpha, attach_alpha,
-                p.iterations, p.margin, p.friction, p.collision_passes, p.pinch_depth,
-                int(limit_on), p.strain_limit_passes, p.strain_limit_relaxation,
-                p.strain_limit_contact_weight, int(limit_on and p.recollide),
-                p.recollide_margin, int(limit_on and p.recollide and p.strain_guard > 0),
-                p.max_speed, p.body_margin, p.body_margin - p.body_tolerance,
-            )  # fmt: skip
-            return self.positions()
-        for s in range(1, substeps + 1):
-            self._place_colliders(s)
-            if self.has_body:
-                self._place_body(s, substeps)
-            self._predict(s, h, gx, gy, gz, decay)
-            for it in range(p.iterations):
-                first = 1 if it == 0 else 0
-                self._sweep(
-                    self.stretch_pair, self.stretch_rest, self.stretch_lambda,
-                    self.stretch_colours, stretch_alpha, first, self.inv_mass,
-                )  # fmt: skip
-                self._sweep(
-                    self.limit_pair, self.limit_length, self.limit_lambda,
-                    self.limit_colours, 0.0, first, self.inv_mass, True,
-                )  # fmt: skip
-                self._sweep(
-                    self.bend_pair, self.bend_rest, self.bend_lambda,
-                    self.bend_colours, bend_alpha, first, self.inv_mass,
-                )  # fmt: skip
-                self._solve_attachments(attach_alpha, first)
-                self._solve_tethers()
-            self._collide(
-                p.margin, p.friction, p.collision_passes, p.pinch_depth,
-                p.strain_limit_contact_weight, True,
-            )  # fmt: skip
-            if self.has_body:
-                self._body_collide(p.body_margin, p.friction)
-            if p.strain_limit > 0:
-                for _ in range(p.strain_limit_passes):
-                    self._clamp_sweep(
-                        self.stretch_min, self.stretch_max, self.limit_w, p.strain_limit_relaxation
-                    )
-                if p.recollide:  # the limit may not undo contacts (beyond the tolerance)
-                    self._collide(
-                        p.recollide_margin, 0.0, p.collision_passes, p.pinch_depth, 1.0, False
-                    )
-                    if self.has_body:
-                        self._body_collide(p.body_margin - p.body_tolerance, 0.0)
-                    if p.strain_guard > 0:  # nor tear an edge doing so
-                        for _ in range(p.strain_limit_passes):
-                            self._clamp_sweep(
-                                self.stretch_guard_min, self.stretch_guard, self.inv_mass, 1.0
-                            )
-            self._finish(h, p.max_speed)
-        return self.positions()
-
-    def _sweep(
-        self,
-        pairs,
-        rest,
-        lam,
-        colours: list[int],
-        alpha: float,
-        first: int,
-        weights,
-        unilateral=False,
-        relax: float = 1.0,
-    ) -> None:
-        for lo, hi in zip(colours[:-1], colours[1:], strict=False):
-            self._solve_distance(pairs, rest, lam, lo, hi, alpha, first, weights, unilateral, relax)
-
-    def _clamp_sweep(self, shortest, longest, weights, relax: float) -> None:
-        colours = self.stretch_colours
-        for lo, hi in zip(colours[:-1], colours[1:], strict=False):
-            self._clamp_edges(lo, hi, shortest, longest, weights, relax)
-
-    @property
-    def guard_count(self) -> int:
-        """How many vertex updates the NaN guard has undone so far."""
-        return int(self.guard_events[None])
+    def fits(self, need: dict) -> bool:
+        return all(self.cap[k] >= n for k, n in need.items())
 
     # ----------------------------------------------------------------- kernels
 
@@ -335,7 +235,7 @@ class XPBDSolver:
 
     @ti.func
     def _place_colliders_f(self, s):
-        for k in range(self.n_capsules):
+        for k in range(self.size[_CAPSULES]):
             j = self.cap_joint[k]
             m0, m1 = self.pose[s - 1, j], self.pose[s, j]
             r0 = ti.Matrix([[m0[r, c] for c in range(3)] for r in range(3)])
@@ -346,9 +246,9 @@ class XPBDSolver:
             self.cap_b_prev[k] = p0 + r0 @ self.cap_lb[k]
             self.cap_a[k] = p1 + r1 @ self.cap_la[k]
             self.cap_b[k] = p1 + r1 @ self.cap_lb[k]
-        for k in range(self.n_capsules):
+        for k in range(self.size[_CAPSULES]):
             self._soften(k)
-        for a in range(self.n_attach):
+        for a in range(self.size[_ATTACH]):
             m = self.pose[s, self.att_joint[a]]
             rot = ti.Matrix([[m[r, c] for c in range(3)] for r in range(3)])
             self.att_target[a] = ti.Vector([m[0, 3], m[1, 3], m[2, 3]]) + rot @ self.att_offset[a]
@@ -361,10 +261,11 @@ class XPBDSolver:
     def _predict_f(self, s, h, gx, gy, gz, decay):
         g = ti.Vector([gx, gy, gz])
         carried = ti.Vector([0.0, 0.0, 0.0])
-        if ti.static(self.damping_joint >= 0):
-            m0, m1 = self.pose[s - 1, self.damping_joint], self.pose[s, self.damping_joint]
+        dj = self.size[_DAMPING_JOINT]
+        if dj >= 0:
+            m0, m1 = self.pose[s - 1, dj], self.pose[s, dj]
             carried = ti.Vector([m1[0, 3] - m0[0, 3], m1[1, 3] - m0[1, 3], m1[2, 3] - m0[2, 3]]) / h
-        for i in range(self.n_vertices):
+        for i in range(self.size[_VERTICES]):
             self.x_prev[i] = self.x[i]
             if self.inv_mass[i] > 0.0:
                 self.v[i] = carried + (self.v[i] - carried) * decay + g * h
@@ -425,7 +326,7 @@ class XPBDSolver:
 
     @ti.func
     def _solve_attachments_f(self, alpha, first):
-        for a in range(self.n_attach):
+        for a in range(self.size[_ATTACH]):
             i = self.att_vertex[a]
             w = self.inv_mass[i]
             if w == 0.0:
@@ -445,7 +346,7 @@ class XPBDSolver:
 
     @ti.func
     def _solve_tethers_f(self):
-        for t in range(self.n_tether):
+        for t in range(self.size[_TETHER]):
             i = self.teth_vertex[t]
             anchor = self.x[self.teth_anchor[t]]
             d = self.x[i] - anchor
@@ -495,15 +396,15 @@ class XPBDSolver:
                     first = 1
                 self._solve_distance_f(
                     self.stretch_pair, self.stretch_rest, self.stretch_lambda,
-                    0, self.n_stretch, stretch_alpha, first, self.inv_mass, False, 1.0,
+                    0, self.size[_STRETCH], stretch_alpha, first, self.inv_mass, False, 1.0,
                 )  # fmt: skip
                 self._solve_distance_f(
                     self.limit_pair, self.limit_length, self.limit_lambda,
-                    0, self.n_limit, 0.0, first, self.inv_mass, True, 1.0,
+                    0, self.size[_LIMIT], 0.0, first, self.inv_mass, True, 1.0,
                 )  # fmt: skip
                 self._solve_distance_f(
                     self.bend_pair, self.bend_rest, self.bend_lambda,
-                    0, self.n_bend, bend_alpha, first, self.inv_mass, False, 1.0,
+                    0, self.size[_BEND], bend_alpha, first, self.inv_mass, False, 1.0,
                 )  # fmt: skip
                 self._solve_attachments_f(attach_alpha, first)
                 self._solve_tethers_f()
@@ -539,7 +440,9 @@ class XPBDSolver:
         for _ in range(passes):
             # A pass that finds every edge within the limit changes nothing, nor would the
             # passes after it: stop there.
-            outside = self._clamp_edges_f(0, self.n_stretch, min_length, max_length, weights, relax)
+            outside = self._clamp_edges_f(
+                0, self.size[_STRETCH], min_length, max_length, weights, relax
+            )
             if outside == 0:
                 within = 1
                 break
@@ -640,14 +543,14 @@ class XPBDSolver:
                 share = overlap * r / ((1.0 - u) ** 2 + u**2)
                 give_a = ti.max(give_a, share * (1.0 - u))
                 give_b = ti.max(give_b, share * u)
-        keep = self.contact_keep
+        keep = self.real[_CONTACT_KEEP]
         self.cap_ra_now[k] = ti.max(self.cap_ra[k] - give_a, keep * self.cap_ra[k])
         self.cap_rb_now[k] = ti.max(self.cap_rb[k] - give_b, keep * self.cap_rb[k])
 
     @ti.kernel
     def _gather_candidates(self, substeps: ti.i32, dt: ti.f32, margin: ti.f32):
         # How far each capsule's ends travel during the frame (substep rows 0..S).
-        for k in range(self.n_capsules):
+        for k in range(self.size[_CAPSULES]):
             j = self.cap_joint[k]
             # Where it is at the sample instants; then, over every substep, how far it strays
             # from the nearest sample and from moving uniformly (every point of a moved segment
@@ -676,7 +579,7 @@ class XPBDSolver:
             self.cap_move_a[k], self.cap_move_b[k], self.cap_wobble[k] = move_a, move_b, wobble
         # Contact pairs that may touch this frame (every point of a capsule moves at most its
         # travel); the rest cannot overlap and are skipped in every substep.
-        for e in range(self.n_contact):
+        for e in range(self.size[_CONTACT]):
             k, o = self.con_member[e], self.con_other[e]
             ka, kb = self.cap_sa[k, 0], self.cap_sb[k, 0]  # where the two start the frame
             oa, ob = self.cap_sa[o, 0], self.cap_sb[o, 0]
@@ -687,10 +590,10 @@ class XPBDSolver:
         # Per vertex the capsules that come nearest it within the frame: a limb that sweeps
         # across the cloth (an arm swung back past the hip) may start far from it. The vertex
         # is taken along its velocity.
-        for i in range(self.n_vertices):
+        for i in range(self.size[_VERTICES]):
             reach = margin + 0.02 + (self.v[i].norm() / (2 * GATHER_SAMPLES) + 1.0) * dt
             count = 0
-            for k in range(self.n_capsules):
+            for k in range(self.size[_CAPSULES]):
                 # Out of reach however it moves relative to the vertex? (A body running with
                 # its cloth moves far in the world but little relative to it.)
                 a, b = self.cap_sa[k, 0], self.cap_sb[k, 0]
@@ -757,7 +660,7 @@ class XPBDSolver:
         count: ti.template() = False,
     ):
         touched = 0  # vertices found inside a capsule (counted on one thread only)
-        for i in range(self.n_vertices):
+        for i in range(self.size[_VERTICES]):
             if self.inv_mass[i] > 0.0:
                 p = self.x[i]
                 pushed = 0.0
@@ -847,88 +750,13 @@ class XPBDSolver:
                     moved = (self.cap_a[k] + hit_t * (self.cap_b[k] - self.cap_a[k])) - (
                         self.cap_a_prev[k] + hit_t * (self.cap_b_prev[k] - self.cap_a_prev[k])
                     )
-                    rel = (p - self.x_prev[i]) - moved
-                    tangent = rel - rel.dot(hit_n) * hit_n
-                    slide = tangent.norm()
-                    if slide > 1e-12:
-                        limit = friction * pushed
-                        if slide <= limit:
-                            p = p - tangent
-                        else:
-                            p = p - tangent * (limit / slide)
+                    p = _coulomb(p, self.x_prev[i], moved, hit_n, friction * pushed)
                 if ti.static(mark):  # the strain limit moves placed vertices less
                     self.limit_w[i] = self.inv_mass[i] * (contact_weight if pushed > 0.0 else 1.0)
                 self.x[i] = p
         return touched
 
     # ----------------------------------------------------------------- the body's surface
-
-    def _init_body(self, field: BodyField | None) -> None:
-        """Fields of the skinned-mesh collider (mirrorfit.cloth.body_field); stubs without it."""
-        self.has_body = field is not None
-        v = max(self.n_vertices, 1)
-        n_infl = field.n_influences if field is not None else 1
-        shape = field.sdf.shape if field is not None else (2, 2, 2)
-        n_bind = len(field.skin_joints) if field is not None else 1
-        self.n_infl = n_infl
-        self.bf_shape = tuple(int(n) for n in shape)
-        self.bf_origin = [float(c) for c in (field.origin if field is not None else (0, 0, 0))]
-        self.bf_spacing = float(field.spacing) if field is not None else 1.0
-        self.bf_sdf = ti.field(ti.f32, shape)
-        self.bf_near = ti.field(ti.i32, shape)
-        self.bf_skin_j = ti.Vector.field(4, ti.i32, n_bind)
-        self.bf_skin_w = ti.Vector.field(4, ti.f32, n_bind)
-        # Per influence: the joint it follows, its transform relative to that joint at the
-        # frame's two ends (lerped between), and its world-from-bind transform now and one
-        # substep ago. Per joint its bind pose (metres).
-        self.infl_joint = ti.field(ti.i32, n_infl)
-        self.infl_rel0 = ti.Matrix.field(3, 4, ti.f32, n_infl)
-        self.infl_rel1 = ti.Matrix.field(3, 4, ti.f32, n_infl)
-        self.infl_now = ti.Matrix.field(3, 4, ti.f32, n_infl)
-        self.infl_prev = ti.Matrix.field(3, 4, ti.f32, n_infl)
-        self.bind_rot = ti.Matrix.field(3, 3, ti.f32, max(self.n_joints, 1))
-        self.bind_pos = ti.Vector.field(3, ti.f32, max(self.n_joints, 1))
-        # Per cloth vertex its chart: the skin weights of its body point, whether the body is
-        # near enough to matter this frame, and the blended transform now and one substep ago.
-        self.ch_j = ti.Vector.field(4, ti.i32, v)
-        self.ch_w = ti.Vector.field(4, ti.f32, v)
-        self.ch_on = ti.field(ti.i32, v)
-        self.ch_top = ti.field(ti.i32, v)  # its dominant influence (-1: none yet)
-        self.bm = ti.Matrix.field(3, 4, ti.f32, v)
-        self.bm_prev = ti.Matrix.field(3, 4, ti.f32, v)
-        self.bm_inv = ti.Matrix.field(3, 3, ti.f32, v)
-        self._field = field
-        self.ch_top.fill(-1)
-        if field is None:
-            return
-        self.bf_sdf.from_numpy(field.sdf.astype(np.float32))
-        self.bf_near.from_numpy(field.nearest.astype(np.int32))
-        self.bf_skin_j.from_numpy(field.skin_joints.astype(np.int32))
-        self.bf_skin_w.from_numpy(field.skin_weights.astype(np.float32))
-        self.infl_joint.from_numpy(np.asarray(field.body.influence_joint, np.int32))
-        body = field.body
-        bind_rot = np.zeros((max(self.n_joints, 1), 3, 3), np.float32)
-        bind_pos = np.zeros((max(self.n_joints, 1), 3), np.float32)
-        bind_rot[: self.n_joints] = body.bind_world_rot
-        bind_pos[: self.n_joints] = body.bind_world_pos * field.unit_m
-        self.bind_rot.from_numpy(bind_rot)
-        self.bind_pos.from_numpy(bind_pos)
-        self._joint_of = np.asarray(body.influence_joint)
-
-    def _upload_influences(self, world_pos: np.ndarray, world_rot: np.ndarray) -> None:
-        """Each influence relative to its joint at the frame's first and last pose."""
-        field = self._field
-        mats = field.influence_matrices(world_pos, world_rot)  # (2, I, 3, 4)
-        body = field.body
-        j = self._joint_of
-        a = world_rot[:, j] @ np.transpose(body.bind_world_rot[j], (0, 2, 1))[None]
-        t = world_pos[:, j] - np.einsum("nkab,kb->nka", a, body.bind_world_pos[j] * field.unit_m)
-        a_t = np.transpose(a, (0, 1, 3, 2))
-        rel = np.empty_like(mats)
-        rel[..., :3] = a_t @ mats[..., :3]
-        rel[..., 3] = np.einsum("nkab,nkb->nka", a_t, mats[..., 3] - t)
-        self.infl_rel0.from_numpy(rel[0].astype(np.float32))
-        self.infl_rel1.from_numpy(rel[1].astype(np.float32))
 
     @ti.func
     def _infl_at(self, i, s, steps):
@@ -969,15 +797,16 @@ class XPBDSolver:
 
     @ti.func
     def _node(self, q):
-        # The grid node nearest bind-pose point q, and whether q lies on the grid.
+        # The grid node (flat index) nearest bind-pose point q, and whether q lies on the grid.
         on = 1
         idx = ti.Vector([0, 0, 0])
         for c in ti.static(range(3)):
-            f = (q[c] - self.bf_origin[c]) / self.bf_spacing
-            if f < 0.0 or f > self.bf_shape[c] - 1.0:
+            f = (q[c] - self.real[_ORIGIN + c]) / self.real[_SPACING]
+            if f < 0.0 or f > self.size[_GRID + c] - 1.0:
                 on = 0
-            idx[c] = ti.min(ti.max(int(f + 0.5), 0), self.bf_shape[c] - 1)
-        return idx, on
+            idx[c] = ti.min(ti.max(int(f + 0.5), 0), self.size[_GRID + c] - 1)
+        flat = (idx[0] * self.size[_GRID + 1] + idx[1]) * self.size[_GRID + 2] + idx[2]
+        return flat, on
 
     @ti.func
     def _sdf(self, q):
@@ -987,16 +816,21 @@ class XPBDSolver:
         f = ti.Vector([0.0, 0.0, 0.0])
         on = 1
         for c in ti.static(range(3)):
-            f[c] = (q[c] - self.bf_origin[c]) / self.bf_spacing
-            if f[c] < 0.0 or f[c] >= self.bf_shape[c] - 1.0:
+            f[c] = (q[c] - self.real[_ORIGIN + c]) / self.real[_SPACING]
+            if f[c] < 0.0 or f[c] >= self.size[_GRID + c] - 1.0:
                 on = 0
         if on:
             i, j, k = int(f[0]), int(f[1]), int(f[2])
             tx, ty, tz = f[0] - i, f[1] - j, f[2] - k
-            c000, c100 = self.bf_sdf[i, j, k], self.bf_sdf[i + 1, j, k]
-            c010, c110 = self.bf_sdf[i, j + 1, k], self.bf_sdf[i + 1, j + 1, k]
-            c001, c101 = self.bf_sdf[i, j, k + 1], self.bf_sdf[i + 1, j, k + 1]
-            c011, c111 = self.bf_sdf[i, j + 1, k + 1], self.bf_sdf[i + 1, j + 1, k + 1]
+            # The grid is flat, x-major (the engine's field outlives one body's extents).
+            dz = 1
+            dy = self.size[_GRID + 2]
+            dx = self.size[_GRID + 1] * dy
+            o = i * dx + j * dy + k
+            c000, c100 = self.bf_sdf[o], self.bf_sdf[o + dx]
+            c010, c110 = self.bf_sdf[o + dy], self.bf_sdf[o + dx + dy]
+            c001, c101 = self.bf_sdf[o + dz], self.bf_sdf[o + dx + dz]
+            c011, c111 = self.bf_sdf[o + dy + dz], self.bf_sdf[o + dx + dy + dz]
             x00 = c000 + tx * (c100 - c000)
             x10 = c010 + tx * (c110 - c010)
             x01 = c001 + tx * (c101 - c001)
@@ -1004,7 +838,7 @@ class XPBDSolver:
             y0 = x00 + ty * (x10 - x00)
             y1 = x01 + ty * (x11 - x01)
             d = y0 + tz * (y1 - y0)
-            h = self.bf_spacing
+            h = self.real[_SPACING]
             dx0 = (c100 - c000) + ty * ((c110 - c010) - (c100 - c000))
             dx1 = (c101 - c001) + ty * ((c111 - c011) - (c101 - c001))
             g[0] = (dx0 + tz * (dx1 - dx0)) / h
@@ -1018,14 +852,14 @@ class XPBDSolver:
         # capsule's joint: map into the bind pose, take the nearest bind vertex's weights,
         # blend, map again. The chart holds when the weights found there agree on the
         # dominant influence; the body is near when within reach of the frame's motion.
-        for i in range(self.n_infl):
+        for i in range(self.size[_INFLUENCES]):
             self.infl_now[i] = self._infl_at(i, 0, substeps)
             self.infl_prev[i] = self._infl_at(i, substeps, substeps)  # (the frame's end)
-        for v in range(self.n_vertices):
+        for v in range(self.size[_VERTICES]):
             p = self.x[v]
             # Start from the nearest capsule's joint.
             best_k, best = 0, 1e9
-            for k in range(self.n_capsules):
+            for k in range(self.size[_CAPSULES]):
                 a, b = self.cap_sa[k, 0], self.cap_sb[k, 0]
                 axis = b - a
                 t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
@@ -1067,10 +901,10 @@ class XPBDSolver:
 
     @ti.func
     def _place_body_f(self, s, steps):
-        for i in range(self.n_infl):
+        for i in range(self.size[_INFLUENCES]):
             self.infl_prev[i] = self._infl_at(i, s - 1, steps)
             self.infl_now[i] = self._infl_at(i, s, steps)
-        for v in range(self.n_vertices):
+        for v in range(self.size[_VERTICES]):
             if self.ch_on[v]:
                 ids, ws = self.ch_j[v], self.ch_w[v]
                 m = self._blend(ids, ws, self.infl_now)
@@ -1091,7 +925,7 @@ class XPBDSolver:
         # Out of the skinned body mesh to `margin` from it, along its (mapped) gradient, with
         # Coulomb friction against the body point's own motion. Returns the vertices moved.
         moved_count = 0
-        for v in range(self.n_vertices):
+        for v in range(self.size[_VERTICES]):
             if self.ch_on[v] and self.inv_mass[v] > 0.0:
                 p = self.x[v]
                 m, inv = self.bm[v], self.bm_inv[v]
@@ -1099,7 +933,7 @@ class XPBDSolver:
                 d, g = self._sdf(q)
                 # Deeper than body_depth: squeezed where limbs press together (skinned parts
                 # overlap there) or a chart that lost track; the soft capsules have it.
-                if d < margin and d > -self.body_depth:
+                if d < margin and d > -self.real[_BODY_DEPTH]:
                     n = inv.transpose() @ g
                     length = n.norm()
                     if length > 1e-6:
@@ -1109,15 +943,7 @@ class XPBDSolver:
                         p = p + n * push
                         if friction > 0.0:
                             surface = self._apply(m, q) - self._apply(self.bm_prev[v], q)
-                            rel = (p - self.x_prev[v]) - surface
-                            tangent = rel - rel.dot(n) * n
-                            slide = tangent.norm()
-                            if slide > 1e-12:
-                                limit = friction * push
-                                if slide <= limit:
-                                    p = p - tangent
-                                else:
-                                    p = p - tangent * (limit / slide)
+                            p = _coulomb(p, self.x_prev[v], surface, n, friction * push)
                         self.x[v] = p
                         moved_count += 1
         return moved_count
@@ -1128,7 +954,7 @@ class XPBDSolver:
 
     @ti.func
     def _finish_f(self, h, max_speed):
-        for i in range(self.n_vertices):
+        for i in range(self.size[_VERTICES]):
             p = self.x[i]
             if not _finite3(p):
                 # Undo the substep; the rest shape stands in if the start was bad already.
@@ -1141,3 +967,290 @@ class XPBDSolver:
                 if speed > max_speed:
                     vel = vel * (max_speed / speed)
                 self.v[i] = vel
+
+
+class XPBDSolver:
+    """Upload a garment and its capsules once; per frame, `set_pose_track` then `simulate`.
+
+    Everything is in metres and seconds. Joint poses are world positions and rotations of the
+    skeleton's joints (the ones that carry capsules and attachments). The fields and kernels
+    live in an engine shared by the solvers of a process one after another: a second solver
+    (another garment, body or parameters) compiles nothing. Two solvers alive at once take
+    two engines.
+    """
+
+    def __init__(
+        self,
+        mesh: GarmentMesh,
+        capsules: Capsules,
+        n_joints: int,
+        params: SolverParams,
+        max_substeps: int = 32,
+        serial: bool | None = None,
+        damping_joint: int | None = None,
+        body_field: BodyField | None = None,
+    ):
+        params.validate()
+        self.params = params
+        self.mesh = mesh
+        self.n_vertices = mesh.n_vertices
+        self.n_joints = n_joints
+        self.max_substeps = max_substeps
+        self.serial = _is_cpu() if serial is None else serial
+        self.stretch_colours = [int(c) for c in mesh.stretch_colours]
+        self.bend_colours = [int(c) for c in mesh.bend_colours]
+        self.limit_colours = [int(c) for c in mesh.limit_colours]
+        field = body_field if params.body_collider else None
+        self.has_body = field is not None
+        # Soft contact: per capsule its pair entries (CSR), the other capsule, whether it is the
+        # pair's first member (the closest points are computed in the pair's order).
+        pairs = np.asarray(capsules.contact_pairs, np.int64).reshape(-1, 2)
+        if capsules.contact_yield <= 0:
+            pairs = pairs[:0]
+        member = np.concatenate([pairs[:, 0], pairs[:, 1]])
+        other = np.concatenate([pairs[:, 1], pairs[:, 0]])
+        first = np.concatenate([np.ones(len(pairs)), np.zeros(len(pairs))])
+        order = np.argsort(member, kind="stable")
+        k = capsules.n
+        need = {
+            "vertices": self.n_vertices,
+            "stretch": len(mesh.stretch),
+            "bend": len(mesh.bend),
+            "limit": len(mesh.limit),
+            "attach": len(mesh.attach_vertex),
+            "tether": len(mesh.tether_vertex),
+            "capsules": k,
+            "contact": len(order),
+            "rows": max_substeps + 1,
+            "joints": n_joints,
+        }
+        if field is not None:
+            need |= {
+                "influences": field.n_influences,
+                "bind": len(field.skin_joints),
+                "grid": field.sdf.size,
+            }
+        self._engine = e = _acquire_engine(need, self.has_body, self)
+        # Damping acts on velocities relative to this joint's (a body's hips: air moving with the
+        # wearer), or on world velocities when None.
+        sizes = np.zeros(_N_SIZES, np.int32)
+        sizes[[_VERTICES, _CAPSULES, _ATTACH, _TETHER, _STRETCH, _LIMIT, _BEND, _CONTACT]] = [
+            need[n]
+            for n in ("vertices", "capsules", "attach", "tether", "stretch", "limit", "bend")
+        ] + [len(order)]
+        sizes[_DAMPING_JOINT] = -1 if damping_joint is None else int(damping_joint)
+        reals = np.zeros(_N_REALS, np.float32)
+        reals[_BODY_DEPTH] = params.body_depth
+        reals[_CONTACT_KEEP] = 1.0 - float(capsules.contact_yield)
+        if field is not None:
+            sizes[_INFLUENCES] = field.n_influences
+            sizes[_GRID : _GRID + 3] = field.sdf.shape
+            reals[_SPACING] = field.spacing
+            reals[_ORIGIN : _ORIGIN + 3] = field.origin
+        e.size.from_numpy(sizes)
+        e.real.from_numpy(reals)
+
+        _put(e.inv_mass, mesh.inv_mass)
+        _put(e.limit_w, mesh.inv_mass)
+        _put(e.rest, mesh.rest)
+        _put(e.stretch_pair, mesh.stretch, np.int32)
+        _put(e.stretch_rest, mesh.stretch_rest)
+        _put(e.stretch_max, mesh.stretch_rest * (1.0 + params.strain_limit))
+        _put(e.stretch_guard, mesh.stretch_rest * (1.0 + params.strain_guard))
+        squeeze = params.compression_limit if params.compression_limit > 0 else 1.0  # 0: off
+        _put(e.stretch_min, mesh.stretch_rest * (1.0 - squeeze))
+        e.stretch_guard_min.fill(0.0)  # (the guard keeps edges from tearing: not compression)
+        _put(e.bend_pair, mesh.bend, np.int32)
+        _put(e.bend_rest, mesh.bend_rest)
+        _put(e.limit_pair, mesh.limit, np.int32)
+        _put(e.limit_length, mesh.limit_length)
+        _put(e.att_vertex, mesh.attach_vertex, np.int32)
+        _put(e.att_joint, mesh.attach_joint, np.int32)
+        _put(e.att_offset, mesh.attach_offset)
+        _put(e.teth_vertex, mesh.tether_vertex, np.int32)
+        _put(e.teth_anchor, mesh.tether_anchor, np.int32)
+        _put(e.teth_length, mesh.tether_length)
+        _put(e.cap_joint, capsules.joint, np.int32)
+        _put(e.cap_la, capsules.local_a)
+        _put(e.cap_lb, capsules.local_b)
+        _put(e.cap_ra, capsules.radius_a)
+        _put(e.cap_rb, capsules.radius_b)
+        _put(e.cap_ra_now, capsules.radius_a)
+        _put(e.cap_rb_now, capsules.radius_b)
+        _put(e.con_start, np.searchsorted(member[order], np.arange(k + 1)), np.int32)
+        _put(e.con_other, other[order], np.int32)
+        _put(e.con_member, member[order], np.int32)
+        _put(e.con_first, first[order], np.int32)
+        e.guard_events[None] = 0
+        e.ch_top.fill(-1)
+        self._field = field
+        if field is not None:
+            self._load_body(field)
+        self._pose_buffer = np.zeros(e.pose.shape + (3, 4), np.float32)
+        self._pose_substeps = 0
+        self.set_state(mesh.rest)
+
+    def _load_body(self, field: BodyField) -> None:
+        e = self._engine
+        _put(e.bf_sdf, field.sdf.ravel())
+        _put(e.bf_near, field.nearest.ravel(), np.int32)
+        _put(e.bf_skin_j, field.skin_joints, np.int32)
+        _put(e.bf_skin_w, field.skin_weights)
+        body = field.body
+        _put(e.infl_joint, np.asarray(body.influence_joint), np.int32)
+        _put(e.bind_rot, body.bind_world_rot)
+        _put(e.bind_pos, body.bind_world_pos * field.unit_m)
+        self._joint_of = np.asarray(body.influence_joint)
+
+    def set_state(self, positions: np.ndarray, velocities: np.ndarray | None = None) -> None:
+        """Place the garment (V, 3) with the given velocities (zero by default)."""
+        e = self._engine
+        x = np.asarray(positions, np.float32).reshape(self.n_vertices, 3)
+        vel = np.zeros_like(x) if velocities is None else np.asarray(velocities, np.float32)
+        e.x.from_numpy(x)
+        e.x_prev.from_numpy(x)
+        e.v.from_numpy(vel.reshape(self.n_vertices, 3))
+
+    def positions(self) -> np.ndarray:
+        e = self._engine
+        return e.x.to_numpy()[: self.n_vertices]
+
+    def velocities(self) -> np.ndarray:
+        e = self._engine
+        return e.v.to_numpy()[: self.n_vertices]
+
+    def set_pose_track(self, world_pos: np.ndarray, world_rot: np.ndarray) -> None:
+        """Joint poses at the frame's substep boundaries: (S + 1, J, 3) and (S + 1, J, 3, 3).
+
+        Row 0 is the pose at the start of the frame, row S the pose at its end.
+        """
+        e = self._engine
+        steps = world_pos.shape[0] - 1
+        if steps < 1 or steps > self.max_substeps:
+            raise ValueError(
+                f"a pose track needs 2 to {self.max_substeps + 1} rows, got {steps + 1}"
+            )
+        self._pose_buffer[: steps + 1, : self.n_joints, :, :3] = world_rot
+        self._pose_buffer[: steps + 1, : self.n_joints, :, 3] = world_pos
+        e.pose.from_numpy(self._pose_buffer)
+        self._pose_substeps = steps
+        if self.has_body:
+            self._upload_influences(world_pos[[0, steps]], world_rot[[0, steps]])
+
+    def simulate(self, dt: float, substeps: int, damping: float | None = None) -> np.ndarray:
+        """Advance one frame of `dt` seconds in `substeps` steps; return positions (V, 3) float32.
+
+        The pose track set last must have `substeps + 1` rows. `damping` overrides the
+        parameter's (e.g. a heavier one while settling).
+        """
+        e = self._engine
+        if substeps != self._pose_substeps:
+            raise ValueError(f"the pose track has {self._pose_substeps} substeps, not {substeps}")
+        p = self.params
+        h = dt / substeps
+        e._gather_candidates(substeps, dt, p.margin)
+        if self.has_body:
+            e._chart(substeps, dt, p.body_margin)
+        decay = math.exp(-(p.damping if damping is None else damping) * h)
+        stretch_alpha = p.stretch_compliance / (h * h)
+        bend_alpha = p.bend_compliance / (h * h)
+        attach_alpha = p.attach_compliance / (h * h)
+        gx, gy, gz = (float(g) for g in p.gravity)
+        if self.serial:
+            limit_on = p.strain_limit > 0
+            e._frame(
+                substeps, h, gx, gy, gz, decay, stretch_alpha, bend_alpha, attach_alpha,
+                p.iterations, p.margin, p.friction, p.collision_passes, p.pinch_depth,
+                int(limit_on), p.strain_limit_passes, p.strain_limit_relaxation,
+                p.strain_limit_contact_weight, int(limit_on and p.recollide),
+                p.recollide_margin, int(limit_on and p.recollide and p.strain_guard > 0),
+                p.max_speed, p.body_margin, p.body_margin - p.body_tolerance,
+            )  # fmt: skip
+            return self.positions()
+        for s in range(1, substeps + 1):
+            e._place_colliders(s)
+            if self.has_body:
+                e._place_body(s, substeps)
+            e._predict(s, h, gx, gy, gz, decay)
+            for it in range(p.iterations):
+                first = 1 if it == 0 else 0
+                self._sweep(
+                    e.stretch_pair, e.stretch_rest, e.stretch_lambda,
+                    self.stretch_colours, stretch_alpha, first, e.inv_mass,
+                )  # fmt: skip
+                self._sweep(
+                    e.limit_pair, e.limit_length, e.limit_lambda,
+                    self.limit_colours, 0.0, first, e.inv_mass, True,
+                )  # fmt: skip
+                self._sweep(
+                    e.bend_pair, e.bend_rest, e.bend_lambda,
+                    self.bend_colours, bend_alpha, first, e.inv_mass,
+                )  # fmt: skip
+                e._solve_attachments(attach_alpha, first)
+                e._solve_tethers()
+            e._collide(
+                p.margin, p.friction, p.collision_passes, p.pinch_depth,
+                p.strain_limit_contact_weight, True,
+            )  # fmt: skip
+            if self.has_body:
+                e._body_collide(p.body_margin, p.friction)
+            if p.strain_limit > 0:
+                for _ in range(p.strain_limit_passes):
+                    self._clamp_sweep(
+                        e.stretch_min, e.stretch_max, e.limit_w, p.strain_limit_relaxation
+                    )
+                if p.recollide:  # the limit may not undo contacts (beyond the tolerance)
+                    e._collide(
+                        p.recollide_margin, 0.0, p.collision_passes, p.pinch_depth, 1.0, False
+                    )
+                    if self.has_body:
+                        e._body_collide(p.body_margin - p.body_tolerance, 0.0)
+                    if p.strain_guard > 0:  # nor tear an edge doing so
+                        for _ in range(p.strain_limit_passes):
+                            self._clamp_sweep(e.stretch_guard_min, e.stretch_guard, e.inv_mass, 1.0)
+            e._finish(h, p.max_speed)
+        return self.positions()
+
+    def _sweep(
+        self,
+        pairs,
+        rest,
+        lam,
+        colours: list[int],
+        alpha: float,
+        first: int,
+        weights,
+        unilateral=False,
+        relax: float = 1.0,
+    ) -> None:
+        e = self._engine
+        for lo, hi in zip(colours[:-1], colours[1:], strict=False):
+            e._solve_distance(pairs, rest, lam, lo, hi, alpha, first, weights, unilateral, relax)
+
+    def _clamp_sweep(self, shortest, longest, weights, relax: float) -> None:
+        e = self._engine
+        colours = self.stretch_colours
+        for lo, hi in zip(colours[:-1], colours[1:], strict=False):
+            e._clamp_edges(lo, hi, shortest, longest, weights, relax)
+
+    @property
+    def guard_count(self) -> int:
+        """How many vertex updates the NaN guard has undone so far."""
+        e = self._engine
+        return int(e.guard_events[None])
+
+    def _upload_influences(self, world_pos: np.ndarray, world_rot: np.ndarray) -> None:
+        """Each influence relative to its joint at the frame's first and last pose."""
+        e = self._engine
+        field = self._field
+        mats = field.influence_matrices(world_pos, world_rot)  # (2, I, 3, 4)
+        body = field.body
+        j = self._joint_of
+        a = world_rot[:, j] @ np.transpose(body.bind_world_rot[j], (0, 2, 1))[None]
+        t = world_pos[:, j] - np.einsum("nkab,kb->nka", a, body.bind_world_pos[j] * field.unit_m)
+        a_t = np.transpose(a, (0, 1, 3, 2))
+        rel = np.empty_like(mats)
+        rel[..., :3] = a_t @ mats[..., :3]
+        rel[..., 3] = np.einsum("nkab,nkb->nka", a_t, mats[..., 3] - t)
+        _put(e.infl_rel0, rel[0])
+        _put(e.infl_rel1, rel[1])
