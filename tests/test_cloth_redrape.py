@@ -41,11 +41,8 @@ def files(tmp_path_factory):
     (root / "quick.toml").write_text(
         QUICK + "[simulate.redrape]\nlead_in_s = 0.2\nsettle_s = 0.0\n"
     )
-    # The body-mesh collider (tested in test_cloth_body.py) is off: it would add a ~20 s
-    # kernel compile to each run, and a re-drape resets the solver whatever collides.
     (root / "coarse.toml").write_text(
         'kind = "tshirt"\nresolution_cm = 3.0\nrelax_iterations = 10\n'
-        "[solver]\nbody_collider = false\n"
     )
     return root
 

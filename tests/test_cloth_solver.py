@@ -300,6 +300,26 @@ def test_same_inputs_same_result_bit_for_bit():
     assert np.array_equal(run(solver(mesh, capsules), 8), run(solver(mesh, capsules), 8))
 
 
+def test_a_solver_after_another_reuses_its_kernels_and_keeps_nothing_of_it():
+    # A second solver in one process (another garment, other parameters) takes the first's
+    # compiled engine once the first is gone, and runs as it would on a fresh one.
+    import time
+
+    mesh, capsules = sheet(12)
+    cloth, limb = tube()
+    first = solver(mesh, capsules, SolverParams(friction=0.9, compression_limit=0.0))
+    run(first, 4, velocity=(0.3, 0.0, 0.0))
+    fresh = solver(cloth, limb)  # the first still alive: an engine of its own
+    want = run(fresh, 6, velocity=(0.0, 0.2, 0.0))
+    engine = first._engine
+    del first
+    t0 = time.perf_counter()
+    again = solver(cloth, limb)
+    got = run(again, 6, velocity=(0.0, 0.2, 0.0))
+    assert again._engine is engine and time.perf_counter() - t0 < 2.0  # (compiling takes 5+ s)
+    assert np.array_equal(got, want)
+
+
 def test_draped_sheet_rests_on_the_capsule_without_stretching():
     mesh, capsules = sheet(12)
     frames = run(solver(mesh, capsules, SolverParams(iterations=2)), 40, substeps=8)

@@ -23,11 +23,8 @@ def files(tmp_path_factory):
     root = tmp_path_factory.mktemp("simulate")
     write_bvh(root / "walk.bvh", generate("walk", FRAMES, 0))
     (root / "quick.toml").write_text("[simulate]\nlead_in_s = 0.2\nsettle_s = 0.0\nsubsteps = 4\n")
-    # The body-mesh collider is tested in test_cloth_body.py and test_pipeline.py; off here,
-    # it spares each run a ~20 s kernel compile.
     (root / "coarse.toml").write_text(
         'kind = "tshirt"\nresolution_cm = 3.0\nrelax_iterations = 10\n'
-        "[solver]\nbody_collider = false\n"
     )
     return root
 

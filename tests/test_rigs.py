@@ -21,10 +21,8 @@ from mirrorfit.skeleton.roles import find_roles
 DATA = Path(__file__).resolve().parent / "data"
 RIGS = sorted(FIXTURES)
 QUICK = "[simulate]\nlead_in_s = 0.2\nsettle_s = 0.0\nsubsteps = 4\n"
-# The body-mesh collider is tested in test_cloth_body.py; off here, it spares each run its
-# ~20 s kernel compile (the bounds on these rigs are measured by bench_cloth_jumps.py).
+# (the bounds on these rigs are measured by bench_cloth_jumps.py)
 COARSE = 'kind = "tshirt"\nresolution_cm = 3.0\nrelax_iterations = 10\n'
-SOLVER = "[solver]\nbody_collider = false\n"
 
 
 @pytest.mark.parametrize("rig", RIGS)
@@ -48,7 +46,7 @@ def test_the_stored_rigs_move_as_the_walk_they_were_made_from(rig):
 def configs(tmp_path_factory):
     root = tmp_path_factory.mktemp("rigs")
     (root / "quick.toml").write_text(QUICK)
-    (root / "coarse.toml").write_text(COARSE + SOLVER)
+    (root / "coarse.toml").write_text(COARSE)
     return root
 
 
@@ -106,9 +104,7 @@ def test_roles_the_names_do_not_reveal_can_be_given_in_the_config(configs, tmp_p
     )
     assert "upper_arm_l" in line and not out.exists()
     garment = tmp_path / "mapped.toml"
-    garment.write_text(
-        COARSE + SOLVER + '[roles]\nupper_arm_l = "Bone_012"\nforearm_l = "Bone_013"\n'
-    )
+    garment.write_text(COARSE + '[roles]\nupper_arm_l = "Bone_012"\nforearm_l = "Bone_013"\n')
     result = CliRunner().invoke(main, [*base, "--garment", str(garment)])
     assert result.exit_code == 0, result.output
     assert np.isfinite(read_cloth(out)["positions"]).all()

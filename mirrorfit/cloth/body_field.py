@@ -10,7 +10,8 @@ skinned mesh that synth renders and `simulate --export-body` writes, to within t
 interpolation (about a millimetre at 1 cm spacing).
 """
 
-from dataclasses import dataclass
+import hashlib
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
@@ -59,13 +60,36 @@ class BodyField:
         return out
 
 
+_BAKED: dict[str, BodyField] = {}  # by bind mesh and grid: a process drapes one body often
+_BAKED_KEEP = 4
+
+
 def bake_body_field(
     body, unit_m: float, spacing: float = 0.01, band: float = 0.03, pad: float = 0.05
 ) -> BodyField:
     """The body's bind mesh as a signed-distance grid of `spacing` metres (exact within `band`,
-    clamped to +-band beyond)."""
+    clamped to +-band beyond). The grid of a bind mesh baked before in this process is reused."""
     verts = np.asarray(body.vertices, np.float64) * unit_m
     faces = np.asarray(body.faces)
+    digest = hashlib.sha1()
+    for part in (verts, faces.astype(np.int64), np.array([spacing, band, pad])):
+        digest.update(np.ascontiguousarray(part).tobytes())
+    key = digest.hexdigest()
+    if key not in _BAKED:
+        if len(_BAKED) >= _BAKED_KEEP:
+            _BAKED.pop(next(iter(_BAKED)))
+        _BAKED[key] = _bake(body, verts, faces, unit_m, spacing, band, pad)
+    # The grid is the bind mesh's; the skinning is this body's own.
+    return replace(
+        _BAKED[key],
+        skin_joints=np.asarray(body.skin_joints, np.int32),
+        skin_weights=np.asarray(body.skin_weights, np.float32),
+        body=body,
+        unit_m=float(unit_m),
+    )
+
+
+def _bake(body, verts, faces, unit_m, spacing, band, pad) -> BodyField:
     lo = verts.min(axis=0) - pad
     shape = np.ceil((verts.max(axis=0) + pad - lo) / spacing).astype(int) + 1
     axes = [lo[k] + spacing * np.arange(shape[k]) for k in range(3)]
