@@ -6,8 +6,9 @@
     .venv/bin/python benchmarks/bench_cloth.py --clips PATH.bvh ... --json out.json
     .venv/bin/python benchmarks/bench_cloth.py --compare '{"body_collider": false}'
 
-Per clip: simulated frames per second (substeps included; the first frame, where Taichi
-compiles, is timed apart), substeps, vertices, the largest edge strain |l / l_rest - 1| and
+Per clip: simulated frames per second of wall time and of the process's CPU time (substeps
+included; the first frame, where Taichi compiles, is timed apart; on a loaded machine the CPU
+figure is the steadier), substeps, vertices, the largest edge strain |l / l_rest - 1| and
 the share of frames whose largest strain is within 10 %, penetration (the worst frame's share of
 garment vertices more than 5 mm inside the skinned body mesh, the one `simulate --export-body`
 writes and synth renders, by exact signed distance; the frames with any, the deepest), the
@@ -117,9 +118,10 @@ def main(argv=None) -> int:
     if args.compare:
         other = from_dict(GarmentConfig, {"solver": json.loads(args.compare)}, "--compare", garment)
     header = (
-        f"{'clip':30s} {'frames':>6s} {'fps':>6s} {'compile':>7s} {'V':>5s} {'R':>6s} "
+        f"{'clip':30s} {'frames':>6s} {'fps':>6s} {'cpufps':>6s} {'compile':>7s} "
+        f"{'V':>5s} {'R':>6s} "
         f"{'maxstr':>6s} {'ok10%':>6s} {'pen%max':>7s} {'pen%med':>7s} {'penfr':>5s} "
-        f"{'depth':>6s} {'far':>5s} nan" + (" fps-cmp ratio" if other is not None else "")
+        f"{'depth':>6s} {'far':>5s} nan" + (" fps-cmp ratio cpu-ratio" if other is not None else "")
     )
     print(f"garment {args.garment}, {substeps} substeps, arch {arch} (init {init_s:.2f} s)")
     print(header)
@@ -143,13 +145,16 @@ def main(argv=None) -> int:
         stats = drape_stats(positions, render.faces, rest, body, d.body.faces)
         stats_s = time.perf_counter() - t_stats
         t = d.timing
-        cmp_fps = None
+        cmp_fps = cmp_cpu_fps = None
         if other is not None:  # same clip, same process, the other solver
-            cmp_fps = drape(motion, other, body=d.body, **opts).timing.frames_per_second
+            cmp_t = drape(motion, other, body=d.body, **opts).timing
+            cmp_fps, cmp_cpu_fps = cmp_t.frames_per_second, cmp_t.frames_per_cpu_second
         row = {
             "clip": name,
             "frames_per_second": t.frames_per_second,
             "compare_frames_per_second": cmp_fps,
+            "frames_per_cpu_second": t.frames_per_cpu_second,
+            "compare_frames_per_cpu_second": cmp_cpu_fps,
             "compile_s": t.first_frame_s,
             "setup_s": t.setup_s,
             "stats_s": stats_s,
@@ -161,7 +166,8 @@ def main(argv=None) -> int:
         }
         rows.append(row)
         print(
-            f"{name:30s} {stats.frames:6d} {t.frames_per_second:6.1f} {t.first_frame_s:7.2f} "
+            f"{name:30s} {stats.frames:6d} {t.frames_per_second:6.1f} "
+            f"{t.frames_per_cpu_second:6.1f} {t.first_frame_s:7.2f} "
             f"{t.vertices:5d} {t.render_vertices:6d} {stats.max_strain:6.3f} "
             f"{stats.frames_strain_ok:6.3f} {100 * stats.worst_penetrating_fraction:7.3f} "
             f"{100 * stats.median_penetrating_fraction:7.3f} "
@@ -169,6 +175,7 @@ def main(argv=None) -> int:
             f"{100 * stats.max_distance_m:4.1f}c {'no' if stats.finite else 'YES'}"
             + (
                 f" {cmp_fps:7.1f} {t.frames_per_second / cmp_fps:5.2f}"
+                f" {t.frames_per_cpu_second / cmp_cpu_fps:9.2f}"
                 if cmp_fps is not None
                 else ""
             ),
@@ -181,12 +188,18 @@ def main(argv=None) -> int:
             for r in rows
             if r["compare_frames_per_second"]
         ]
+        cpu_ratios = [
+            r["frames_per_cpu_second"] / r["compare_frames_per_cpu_second"]
+            for r in rows
+            if r["compare_frames_per_cpu_second"]
+        ]
         worst = {
             "strain": max(r["max_strain"] for r in rows),
             "ok": min(r["frames_strain_ok"] for r in rows),
             "pen": 100 * max(r["worst_penetrating_fraction"] for r in rows),
             "far": 100 * max(r["max_distance_m"] for r in rows),
             "fps": min(r["frames_per_second"] for r in rows),
+            "cpu_fps": min(r["frames_per_cpu_second"] for r in rows),
         }
         pooled_ok = sum(r["frames"] * r["frames_strain_ok"] for r in rows) / max(total_frames, 1)
         clips_ok = sum(r["frames_strain_ok"] >= 0.99 for r in rows)
@@ -195,8 +208,14 @@ def main(argv=None) -> int:
             f"strain-ok frames {pooled_ok:.4f} of all, {worst['ok']:.3f} on the worst clip, "
             f"{clips_ok} clips at >= 0.99; "
             f"penetrating {worst['pen']:.3f}% (worst frame), farthest {worst['far']:.1f} cm, "
-            f"finite {all(r['finite'] for r in rows)}, slowest {worst['fps']:.1f} frames/s"
-            + (f"; speed ratio to --compare {np.median(ratios):.3f} (median)" if ratios else "")
+            f"finite {all(r['finite'] for r in rows)}, slowest {worst['fps']:.1f} frames/s "
+            f"({worst['cpu_fps']:.1f} per CPU second)"
+            + (
+                f"; speed ratio to --compare {np.median(ratios):.3f} (median; "
+                f"{np.median(cpu_ratios):.3f} in CPU time)"
+                if ratios
+                else ""
+            )
         )
     if args.json:
         args.json.write_text(

@@ -42,10 +42,17 @@ class DrapeTiming:
     substeps: int
     vertices: int  # simulated proxy vertices
     render_vertices: int
+    # The process's CPU time over those frames: on a loaded machine wall time counts the waits
+    # for a core too, CPU time (nearly) only the work.
+    simulate_cpu_s: float = 0.0
 
     @property
     def frames_per_second(self) -> float:
         return self.frames_simulated / max(self.simulate_s, 1e-9)
+
+    @property
+    def frames_per_cpu_second(self) -> float:
+        return self.frames_simulated / max(self.simulate_cpu_s, 1e-9)
 
 
 @dataclass
@@ -136,7 +143,7 @@ def drape(
 
     dt = motion.frame_time
     total = sum(k.n_segments for k in schedules)
-    clock = {"done": 0, "first_s": 0.0, "t_sim": time.perf_counter()}
+    clock = {"done": 0, "first_s": 0.0, "t_sim": time.perf_counter(), "cpu": time.process_time()}
     shown, frame_pos, frame_rot = [], [], []
     unit_m = garment.unit_m
     for keys in schedules:
@@ -154,6 +161,7 @@ def drape(
         frame_pos.append(fpos)
         frame_rot.append(frot)
     simulate_s = time.perf_counter() - clock["t_sim"]
+    simulate_cpu_s = time.process_time() - clock["cpu"]
     timing = DrapeTiming(
         setup_s=setup_s,
         first_frame_s=clock["first_s"],
@@ -162,6 +170,7 @@ def drape(
         substeps=substeps,
         vertices=garment.mesh.n_vertices,
         render_vertices=garment.mesh.render.n_vertices,
+        simulate_cpu_s=simulate_cpu_s,
     )
     return Drape(
         garment=garment,
@@ -211,6 +220,7 @@ def _run_keys(
             if clock["done"] == 0:  # Taichi compiled its kernels in this one
                 clock["first_s"] = time.perf_counter() - clock["t_sim"]
                 clock["t_sim"] = time.perf_counter()
+                clock["cpu"] = time.process_time()
             clock["done"] += 1
             if keys.shown[seg]:
                 shown.append(x)

@@ -56,7 +56,7 @@ def _finite3(p):
     _DAMPING_JOINT, _GRID,
 ) = range(11)  # fmt: skip
 _N_SIZES = _GRID + 3  # the grid's three extents
-_BODY_DEPTH, _CONTACT_KEEP, _SPACING, _ORIGIN = range(4)
+_BODY_DEPTH, _CONTACT_KEEP, _SPACING, _INV_SPACING, _ORIGIN = range(5)
 _N_REALS = _ORIGIN + 3
 # Least capacities: every shipped garment and body fits one engine, so that a process (and
 # Taichi's offline cache across processes) compiles the kernels once.
@@ -223,6 +223,9 @@ class _Engine:
         self.bm = ti.Matrix.field(3, 4, ti.f32, vb)
         self.bm_prev = ti.Matrix.field(3, 4, ti.f32, vb)
         self.bm_inv = ti.Matrix.field(3, 3, ti.f32, vb)
+        # After a substep's first body pass: each vertex's clearance (the field there), its
+        # place, and how fast the field can change with its world position (see _body_push_f).
+        self.bc_clear, self.bc_x, self.bc_lip = ti.field(ti.f32, vb), vec(vb), ti.field(ti.f32, vb)
 
     def fits(self, need: dict) -> bool:
         return all(self.cap[k] >= n for k, n in need.items())
@@ -410,7 +413,7 @@ class _Engine:
                 self._solve_tethers_f()
             self._collide_f(margin, friction, passes, pinch_depth, contact_weight, True)
             if ti.static(self.has_body):
-                self._body_collide_f(body_margin, friction)
+                self._body_collide_f(body_margin, friction, False)
             if limit_on:
                 within = self._limit_edges_f(
                     self.stretch_min, self.stretch_max, self.limit_w, limit_relax, limit_passes
@@ -421,7 +424,7 @@ class _Engine:
                         recollide_margin, 0.0, passes, pinch_depth, 1.0, False, True
                     )
                     if ti.static(self.has_body):
-                        recollided += self._body_collide_f(body_recollide_margin, 0.0)
+                        recollided += self._body_collide_f(body_recollide_margin, 0.0, True)
                 # Every edge within the limit and none moved since: none beyond the guard.
                 if guard_on and (within == 0 or recollided > 0):  # nor tear an edge doing so
                     self._limit_edges_f(
@@ -801,7 +804,7 @@ class _Engine:
         on = 1
         idx = ti.Vector([0, 0, 0])
         for c in ti.static(range(3)):
-            f = (q[c] - self.real[_ORIGIN + c]) / self.real[_SPACING]
+            f = (q[c] - self.real[_ORIGIN + c]) * self.real[_INV_SPACING]
             if f < 0.0 or f > self.size[_GRID + c] - 1.0:
                 on = 0
             idx[c] = ti.min(ti.max(int(f + 0.5), 0), self.size[_GRID + c] - 1)
@@ -809,14 +812,15 @@ class _Engine:
         return flat, on
 
     @ti.func
-    def _sdf(self, q):
-        # Trilinear signed distance at bind-pose point q and its gradient (1e3 off the grid).
+    def _sdf(self, q, grad: ti.template()):
+        # Trilinear signed distance at bind-pose point q and, if `grad`, its gradient (1e3 off
+        # the grid). (Products by the inverse spacing: a division costs as much as the rest.)
         d = 1e3
         g = ti.Vector([0.0, 0.0, 0.0])
         f = ti.Vector([0.0, 0.0, 0.0])
         on = 1
         for c in ti.static(range(3)):
-            f[c] = (q[c] - self.real[_ORIGIN + c]) / self.real[_SPACING]
+            f[c] = (q[c] - self.real[_ORIGIN + c]) * self.real[_INV_SPACING]
             if f[c] < 0.0 or f[c] >= self.size[_GRID + c] - 1.0:
                 on = 0
         if on:
@@ -838,12 +842,13 @@ class _Engine:
             y0 = x00 + ty * (x10 - x00)
             y1 = x01 + ty * (x11 - x01)
             d = y0 + tz * (y1 - y0)
-            h = self.real[_SPACING]
-            dx0 = (c100 - c000) + ty * ((c110 - c010) - (c100 - c000))
-            dx1 = (c101 - c001) + ty * ((c111 - c011) - (c101 - c001))
-            g[0] = (dx0 + tz * (dx1 - dx0)) / h
-            g[1] = (x10 - x00 + tz * ((x11 - x01) - (x10 - x00))) / h
-            g[2] = (y1 - y0) / h
+            if ti.static(grad):
+                h_inv = self.real[_INV_SPACING]
+                dx0 = (c100 - c000) + ty * ((c110 - c010) - (c100 - c000))
+                dx1 = (c101 - c001) + ty * ((c111 - c011) - (c101 - c001))
+                g[0] = (dx0 + tz * (dx1 - dx0)) * h_inv
+                g[1] = (x10 - x00 + tz * ((x11 - x01) - (x10 - x00))) * h_inv
+                g[2] = (y1 - y0) * h_inv
         return d, g
 
     @ti.kernel
@@ -888,7 +893,7 @@ class _Engine:
                 if self.bf_skin_w[again][k] > self.bf_skin_w[again][top_again]:
                     top_again = k
             agree = int(ids[top] == self.bf_skin_j[again][top_again])
-            d, _grad = self._sdf(q)
+            d, _grad = self._sdf(q, False)
             travel = (self._apply(self._blend(ids, ws, self.infl_prev), q) - p).norm()
             reach = margin + 0.02 + travel + self.v[v].norm() * dt
             self.ch_j[v], self.ch_w[v] = ids, ws
@@ -917,36 +922,58 @@ class _Engine:
                 self.bm_inv[v] = inv
 
     @ti.kernel
-    def _body_collide(self, margin: ti.f32, friction: ti.f32):
-        self._body_collide_f(margin, friction)
+    def _body_collide(self, margin: ti.f32, friction: ti.f32, again: ti.template()):
+        self._body_collide_f(margin, friction, again)
 
     @ti.func
-    def _body_collide_f(self, margin, friction):
+    def _body_collide_f(self, margin, friction, again: ti.template()):
         # Out of the skinned body mesh to `margin` from it, along its (mapped) gradient, with
         # Coulomb friction against the body point's own motion. Returns the vertices moved.
+        # The first pass of a substep notes each vertex's clearance and place; the pass `again`
+        # after the strain limit skips the vertices that cannot have come within its margin
+        # since (the bind-space field changes by at most its bound times the distance moved).
         moved_count = 0
         for v in range(self.size[_VERTICES]):
             if self.ch_on[v] and self.inv_mass[v] > 0.0:
                 p = self.x[v]
-                m, inv = self.bm[v], self.bm_inv[v]
-                q = inv @ (p - ti.Vector([m[0, 3], m[1, 3], m[2, 3]]))
-                d, g = self._sdf(q)
-                # Deeper than body_depth: squeezed where limbs press together (skinned parts
-                # overlap there) or a chart that lost track; the soft capsules have it.
-                if d < margin and d > -self.real[_BODY_DEPTH]:
-                    n = inv.transpose() @ g
-                    length = n.norm()
-                    if length > 1e-6:
-                        n = n / length
-                        # A Newton step, at most _MAX_BODY_PUSH a substep: eased out, not flung.
-                        push = ti.min((margin - d) / ti.max(length, 0.3), _MAX_BODY_PUSH)
-                        p = p + n * push
-                        if friction > 0.0:
-                            surface = self._apply(m, q) - self._apply(self.bm_prev[v], q)
-                            p = _coulomb(p, self.x_prev[v], surface, n, friction * push)
-                        self.x[v] = p
-                        moved_count += 1
+                check = True
+                if ti.static(again):
+                    check = self.bc_clear[v] - (p - self.bc_x[v]).norm() * self.bc_lip[v] <= margin
+                if check:
+                    moved_count += self._body_push_f(v, p, margin, friction, again)
         return moved_count
+
+    @ti.func
+    def _body_push_f(self, v, p, margin, friction, again: ti.template()):
+        m, inv = self.bm[v], self.bm_inv[v]
+        origin = ti.Vector([m[0, 3], m[1, 3], m[2, 3]])
+        q = inv @ (p - origin)
+        d, _g = self._sdf(q, False)
+        moved = 0
+        # Deeper than body_depth: squeezed where limbs press together (skinned parts overlap
+        # there) or a chart that lost track; the soft capsules have it.
+        if d < margin and d > -self.real[_BODY_DEPTH]:
+            d, g = self._sdf(q, True)
+            n = inv.transpose() @ g
+            length = n.norm()
+            if length > 1e-6:
+                n = n / length
+                # A Newton step, at most _MAX_BODY_PUSH a substep: eased out, not flung.
+                push = ti.min((margin - d) / ti.max(length, 0.3), _MAX_BODY_PUSH)
+                p = p + n * push
+                if friction > 0.0:
+                    surface = self._apply(m, q) - self._apply(self.bm_prev[v], q)
+                    p = _coulomb(p, self.x_prev[v], surface, n, friction * push)
+                self.x[v] = p
+                moved = 1
+                if ti.static(not again):
+                    d, _g = self._sdf(inv @ (p - origin), False)  # where it ended up
+        if ti.static(not again):
+            self.bc_clear[v] = d
+            self.bc_x[v] = p
+            # |grad| of the trilinear field <= sqrt(3); the map to bind space by |inv|_F.
+            self.bc_lip[v] = 1.7320508 * ti.sqrt((inv * inv).sum())
+        return moved
 
     @ti.kernel
     def _finish(self, h: ti.f32, max_speed: ti.f32):
@@ -1046,6 +1073,7 @@ class XPBDSolver:
             sizes[_INFLUENCES] = field.n_influences
             sizes[_GRID : _GRID + 3] = field.sdf.shape
             reals[_SPACING] = field.spacing
+            reals[_INV_SPACING] = 1.0 / field.spacing
             reals[_ORIGIN : _ORIGIN + 3] = field.origin
         e.size.from_numpy(sizes)
         e.real.from_numpy(reals)
@@ -1193,7 +1221,7 @@ class XPBDSolver:
                 p.strain_limit_contact_weight, True,
             )  # fmt: skip
             if self.has_body:
-                e._body_collide(p.body_margin, p.friction)
+                e._body_collide(p.body_margin, p.friction, False)
             if p.strain_limit > 0:
                 for _ in range(p.strain_limit_passes):
                     self._clamp_sweep(
@@ -1204,7 +1232,7 @@ class XPBDSolver:
                         p.recollide_margin, 0.0, p.collision_passes, p.pinch_depth, 1.0, False
                     )
                     if self.has_body:
-                        e._body_collide(p.body_margin - p.body_tolerance, 0.0)
+                        e._body_collide(p.body_margin - p.body_tolerance, 0.0, True)
                     if p.strain_guard > 0:  # nor tear an edge doing so
                         for _ in range(p.strain_limit_passes):
                             self._clamp_sweep(e.stretch_guard_min, e.stretch_guard, e.inv_mass, 1.0)
