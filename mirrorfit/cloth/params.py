@@ -40,6 +40,11 @@ class SolverParams:
     # the capsules, which are inscribed in it: the cloth keeps body_margin off the mesh, and
     # the pass after the strain limit gives up body_tolerance of that.
     body_collider: bool = True
+    # Each cloth vertex clear of its own part's mesh also collides with the mesh of a limb that
+    # can press against that part (a forearm swept against the torso), not only with the limb's
+    # (inscribed) capsules. Off: on slash/dash train clips it cut the vertices inside the
+    # forearm but crumpled the cloth there (compression past 10 % in more frames).
+    body_limb_chart: bool = False
     body_margin: float = 0.004  # m
     body_tolerance: float = 0.004  # m
     body_grid: float = 0.01  # m between the nodes of the body's signed-distance grid

@@ -32,6 +32,7 @@ GATHER_SAMPLES = 4  # the frame's capsule paths are sampled at this many interva
 _MAX_COORD = 1e4  # metres: beyond this a vertex is treated like a NaN
 _MAX_BODY_PUSH = 0.002  # m a substep the body mesh moves a vertex at most
 _CHART_ITERATIONS = 2  # fixed-point steps of the inverse skinning that finds a vertex's weights
+_CHARTS = 2  # body points a cloth vertex collides with: its own part's and a limb's near it
 
 
 def _is_cpu() -> bool:
@@ -53,8 +54,8 @@ def _finite3(p):
 # one compiled engine serves any garment, body and parameters that fit its fields.
 (
     _VERTICES, _CAPSULES, _ATTACH, _TETHER, _STRETCH, _LIMIT, _BEND, _CONTACT, _INFLUENCES,
-    _DAMPING_JOINT, _GRID,
-) = range(11)  # fmt: skip
+    _DAMPING_JOINT, _LIMB_CHART, _GRID,
+) = range(12)  # fmt: skip
 _N_SIZES = _GRID + 3  # the grid's three extents
 _BODY_DEPTH, _CONTACT_KEEP, _SPACING, _INV_SPACING, _ORIGIN = range(5)
 _N_REALS = _ORIGIN + 3
@@ -214,18 +215,23 @@ class _Engine:
         self.infl_prev = ti.Matrix.field(3, 4, ti.f32, n_infl)
         self.bind_rot = ti.Matrix.field(3, 3, ti.f32, cap["joints"])
         self.bind_pos = ti.Vector.field(3, ti.f32, cap["joints"])
-        # Per cloth vertex its chart: the skin weights of its body point, whether the body is
-        # near enough to matter this frame, and the blended transform now and one substep ago.
-        self.ch_j = ti.Vector.field(4, ti.i32, vb)
-        self.ch_w = ti.Vector.field(4, ti.f32, vb)
-        self.ch_on = ti.field(ti.i32, vb)
-        self.ch_top = ti.field(ti.i32, vb)  # its dominant influence (-1: none yet)
-        self.bm = ti.Matrix.field(3, 4, ti.f32, vb)
-        self.bm_prev = ti.Matrix.field(3, 4, ti.f32, vb)
-        self.bm_inv = ti.Matrix.field(3, 3, ti.f32, vb)
+        self.joint_parent = ti.field(ti.i32, cap["joints"])  # (-1: a root)
+        # Per cloth vertex its charts (_CHARTS: its own body part's, and a part that can press
+        # against it, e.g. a forearm swept against the torso): the skin weights of its body
+        # point, whether the body is near enough to matter this frame, and the blended
+        # transform now and one substep ago.
+        cv = (_CHARTS, vb)
+        self.ch_j = ti.Vector.field(4, ti.i32, cv)
+        self.ch_w = ti.Vector.field(4, ti.f32, cv)
+        self.ch_on = ti.field(ti.i32, cv)
+        self.ch_top = ti.field(ti.i32, vb)  # its own chart's dominant influence (-1: none yet)
+        self.bm = ti.Matrix.field(3, 4, ti.f32, cv)
+        self.bm_prev = ti.Matrix.field(3, 4, ti.f32, cv)
+        self.bm_inv = ti.Matrix.field(3, 3, ti.f32, cv)
         # After a substep's first body pass: each vertex's clearance (the field there), its
         # place, and how fast the field can change with its world position (see _body_push_f).
         self.bc_clear, self.bc_x, self.bc_lip = ti.field(ti.f32, vb), vec(vb), ti.field(ti.f32, vb)
+        self.bc_free = ti.field(ti.i32, vb)  # clear of its own part (a limb's chart may act)
 
     def fits(self, need: dict) -> bool:
         return all(self.cap[k] >= n for k, n in need.items())
@@ -865,40 +871,85 @@ class _Engine:
             # Start from the nearest capsule's joint.
             best_k, best = 0, 1e9
             for k in range(self.size[_CAPSULES]):
-                a, b = self.cap_sa[k, 0], self.cap_sb[k, 0]
-                axis = b - a
-                t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
-                gap = (p - (a + t * axis)).norm() - self._base_radius_at(k, t)
+                gap = self._gap_at_start(k, p)
                 if gap < best:
                     best, best_k = gap, k
-            start = self.cap_joint[best_k]
-            m = self.infl_now[start]
-            q, _inv0 = self._to_bind(m, p)
-            ids = ti.Vector([0, 0, 0, 0])
-            ws = ti.Vector([0.0, 0.0, 0.0, 0.0])
-            on = 1
-            for _step in range(_CHART_ITERATIONS + 1):
-                node, inside = self._node(q)
-                on = inside
-                near = self.bf_near[node]
-                ids, ws = self.bf_skin_j[near], self.bf_skin_w[near]
-                m = self._blend(ids, ws, self.infl_now)
-                q, _inv = self._to_bind(m, p)
+            # The second chart starts from the nearest capsule of a part that can press
+            # against that one (its soft-contact partners: the arms for the torso, the torso
+            # for an arm): a limb swept into cloth that lies on another part.
+            other_k, other = -1, 1e9
+            n_partners = self.con_start[best_k + 1] - self.con_start[best_k]
+            if not self.size[_LIMB_CHART]:
+                n_partners = 0
+            for e in range(self.con_start[best_k], self.con_start[best_k] + n_partners):
+                k = self.con_other[e]
+                gap = self._gap_at_start(k, p) - self.cap_travel[k]  # (as near as it comes)
+                if gap < other:
+                    other, other_k = gap, k
+            reach = margin + 0.02 + self.v[v].norm() * dt
+            ids, ws, top, on = self._find_chart(p, self.cap_joint[best_k], reach)
+            self.ch_j[0, v], self.ch_w[0, v], self.ch_on[0, v] = ids, ws, on
+            self.ch_top[v] = top
+            self.ch_on[1, v] = 0
+            if other_k >= 0 and other < reach:
+                ids, ws, top2, on2 = self._find_chart(p, self.cap_joint[other_k], reach)
+                # Not one chart twice, nor a neighbouring part's (an upper arm's for the torso:
+                # their skinned meshes overlap at the armpit, where the cloth lies on both).
+                if (
+                    top >= 0
+                    and top2 >= 0
+                    and not self._joints_near(self.infl_joint[top], self.infl_joint[top2])
+                ):
+                    self.ch_j[1, v], self.ch_w[1, v], self.ch_on[1, v] = ids, ws, on2
+
+    @ti.func
+    def _joints_near(self, a, b):
+        # At most two bones apart in the skeleton (siblings included).
+        pa, pb = self.joint_parent[a], self.joint_parent[b]
+        near = a == b or pa == b or pb == a or (pa >= 0 and pa == pb)
+        if pa >= 0 and self.joint_parent[pa] == b:
+            near = True
+        if pb >= 0 and self.joint_parent[pb] == a:
+            near = True
+        return near
+
+    @ti.func
+    def _gap_at_start(self, k, p):
+        a, b = self.cap_sa[k, 0], self.cap_sb[k, 0]
+        axis = b - a
+        t = ti.math.clamp((p - a).dot(axis) / ti.max(axis.dot(axis), 1e-12), 0.0, 1.0)
+        return (p - (a + t * axis)).norm() - self._base_radius_at(k, t)
+
+    @ti.func
+    def _find_chart(self, p, start, reach):
+        # Inverse skinning from joint `start`'s transform: the weights, the dominant influence
+        # (-1: off the grid) and whether the chart holds and the body is within `reach` (plus
+        # the body point's own travel over the frame).
+        m = self.infl_now[start]
+        q, _inv0 = self._to_bind(m, p)
+        ids = ti.Vector([0, 0, 0, 0])
+        ws = ti.Vector([0.0, 0.0, 0.0, 0.0])
+        on = 1
+        for _step in range(_CHART_ITERATIONS + 1):
             node, inside = self._node(q)
-            again = self.bf_near[node]
-            top, top_again = 0, 0
-            for k in ti.static(range(1, 4)):
-                if ws[k] > ws[top]:
-                    top = k
-                if self.bf_skin_w[again][k] > self.bf_skin_w[again][top_again]:
-                    top_again = k
-            agree = int(ids[top] == self.bf_skin_j[again][top_again])
-            d, _grad = self._sdf(q, False)
-            travel = (self._apply(self._blend(ids, ws, self.infl_prev), q) - p).norm()
-            reach = margin + 0.02 + travel + self.v[v].norm() * dt
-            self.ch_j[v], self.ch_w[v] = ids, ws
-            self.ch_top[v] = ids[top] if on and inside else -1
-            self.ch_on[v] = int(on and inside and agree and d < reach)
+            on = inside
+            near = self.bf_near[node]
+            ids, ws = self.bf_skin_j[near], self.bf_skin_w[near]
+            m = self._blend(ids, ws, self.infl_now)
+            q, _inv = self._to_bind(m, p)
+        node, inside = self._node(q)
+        again = self.bf_near[node]
+        top, top_again = 0, 0
+        for k in ti.static(range(1, 4)):
+            if ws[k] > ws[top]:
+                top = k
+            if self.bf_skin_w[again][k] > self.bf_skin_w[again][top_again]:
+                top_again = k
+        agree = int(ids[top] == self.bf_skin_j[again][top_again])
+        d, _grad = self._sdf(q, False)
+        travel = (self._apply(self._blend(ids, ws, self.infl_prev), q) - p).norm()
+        top_id = ids[top] if on and inside else -1
+        return ids, ws, top_id, int(on and inside and agree and d < reach + travel)
 
     @ti.kernel
     def _place_body(self, s: ti.i32, steps: ti.i32):
@@ -910,16 +961,17 @@ class _Engine:
             self.infl_prev[i] = self._infl_at(i, s - 1, steps)
             self.infl_now[i] = self._infl_at(i, s, steps)
         for v in range(self.size[_VERTICES]):
-            if self.ch_on[v]:
-                ids, ws = self.ch_j[v], self.ch_w[v]
-                m = self._blend(ids, ws, self.infl_now)
-                if s == 1:
-                    self.bm_prev[v] = self._blend(ids, ws, self.infl_prev)
-                else:
-                    self.bm_prev[v] = self.bm[v]
-                self.bm[v] = m
-                _origin, inv = self._to_bind(m, ti.Vector([0.0, 0.0, 0.0]))
-                self.bm_inv[v] = inv
+            for c in ti.static(range(_CHARTS)):
+                if self.ch_on[c, v]:
+                    ids, ws = self.ch_j[c, v], self.ch_w[c, v]
+                    m = self._blend(ids, ws, self.infl_now)
+                    if s == 1:
+                        self.bm_prev[c, v] = self._blend(ids, ws, self.infl_prev)
+                    else:
+                        self.bm_prev[c, v] = self.bm[c, v]
+                    self.bm[c, v] = m
+                    _origin, inv = self._to_bind(m, ti.Vector([0.0, 0.0, 0.0]))
+                    self.bm_inv[c, v] = inv
 
     @ti.kernel
     def _body_collide(self, margin: ti.f32, friction: ti.f32, again: ti.template()):
@@ -932,20 +984,33 @@ class _Engine:
         # The first pass of a substep notes each vertex's clearance and place; the pass `again`
         # after the strain limit skips the vertices that cannot have come within its margin
         # since (the bind-space field changes by at most its bound times the distance moved).
+        # (A vertex with a second chart is checked again always.)
         moved_count = 0
         for v in range(self.size[_VERTICES]):
-            if self.ch_on[v] and self.inv_mass[v] > 0.0:
-                p = self.x[v]
-                check = True
-                if ti.static(again):
-                    check = self.bc_clear[v] - (p - self.bc_x[v]).norm() * self.bc_lip[v] <= margin
-                if check:
-                    moved_count += self._body_push_f(v, p, margin, friction, again)
+            if self.inv_mass[v] > 0.0:
+                if self.ch_on[0, v]:
+                    p = self.x[v]
+                    check = True
+                    if ti.static(again):
+                        check = (
+                            self.bc_clear[v] - (p - self.bc_x[v]).norm() * self.bc_lip[v] <= margin
+                        )
+                    if check:
+                        moved_count += self._body_push_f(0, v, p, margin, friction, again)
+                if ti.static(not again):
+                    # Clear of its own part: a limb may push it (squeezed between the two, the
+                    # soft capsules have it).
+                    self.bc_free[v] = int(not self.ch_on[0, v] or self.bc_clear[v] > margin + 0.002)
+                if self.ch_on[1, v] and self.bc_free[v]:
+                    moved_count += self._body_push_f(1, v, self.x[v], margin, friction, True)
+                    if ti.static(not again):
+                        self.bc_clear[v] = -1e3
         return moved_count
 
     @ti.func
-    def _body_push_f(self, v, p, margin, friction, again: ti.template()):
-        m, inv = self.bm[v], self.bm_inv[v]
+    def _body_push_f(self, c, v, p, margin, friction, again: ti.template()):
+        # Chart c of vertex v (at p) out of the body; unless `again`, its clearance noted.
+        m, inv = self.bm[c, v], self.bm_inv[c, v]
         origin = ti.Vector([m[0, 3], m[1, 3], m[2, 3]])
         q = inv @ (p - origin)
         d, _g = self._sdf(q, False)
@@ -962,7 +1027,7 @@ class _Engine:
                 push = ti.min((margin - d) / ti.max(length, 0.3), _MAX_BODY_PUSH)
                 p = p + n * push
                 if friction > 0.0:
-                    surface = self._apply(m, q) - self._apply(self.bm_prev[v], q)
+                    surface = self._apply(m, q) - self._apply(self.bm_prev[c, v], q)
                     p = _coulomb(p, self.x_prev[v], surface, n, friction * push)
                 self.x[v] = p
                 moved = 1
@@ -1066,6 +1131,7 @@ class XPBDSolver:
             for n in ("vertices", "capsules", "attach", "tether", "stretch", "limit", "bend")
         ] + [len(order)]
         sizes[_DAMPING_JOINT] = -1 if damping_joint is None else int(damping_joint)
+        sizes[_LIMB_CHART] = int(params.body_limb_chart)
         reals = np.zeros(_N_REALS, np.float32)
         reals[_BODY_DEPTH] = params.body_depth
         reals[_CONTACT_KEEP] = 1.0 - float(capsules.contact_yield)
@@ -1128,6 +1194,7 @@ class XPBDSolver:
         _put(e.infl_joint, np.asarray(body.influence_joint), np.int32)
         _put(e.bind_rot, body.bind_world_rot)
         _put(e.bind_pos, body.bind_world_pos * field.unit_m)
+        _put(e.joint_parent, np.asarray(body.skeleton.parents), np.int32)
         self._joint_of = np.asarray(body.influence_joint)
 
     def set_state(self, positions: np.ndarray, velocities: np.ndarray | None = None) -> None:
