@@ -121,13 +121,15 @@ def simulate(motion, garment, config, named_cuts=(), group=None):
 
 def measure(d, keep: np.ndarray):
     """cloth/metrics.py's verdict on the frames `keep` (bool per frame) of a drape."""
-    from mirrorfit.cloth.metrics import drape_stats
+    from mirrorfit.cloth.metrics import drape_stats, skinned_body
 
     g = d.garment
     render = g.mesh.render
     positions = render.positions(d.proxy_positions[keep].astype(np.float64))
-    pose = (d.frame_world_pos[keep] * g.unit_m, d.frame_world_rot[keep])
-    return drape_stats(positions, render.faces, render.positions(g.mesh.rest), g.capsules, *pose)
+    # Against the skinned body mesh (`simulate --export-body`), by exact signed distance.
+    body = skinned_body(d.body, d.frame_world_pos[keep], d.frame_world_rot[keep], g.unit_m)
+    rest = render.positions(g.mesh.rest)
+    return drape_stats(positions, render.faces, rest, body, d.body.faces)
 
 
 def combine(paths: list[Path]) -> int:
