@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from mesh_oracles import solid_angle_winding
 
 from mirrorfit.body import (
     PARTS,
@@ -233,25 +234,6 @@ def test_twist_through_a_half_turn_is_continuous(builtin_body):
     assert q["finite"] and q["max_edge_stretch"] < 3.0, q
 
 
-def _winding(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Generalised winding number of a closed mesh at points (1 inside, 0 outside)."""
-    out = np.zeros(len(points))
-    tri = verts[faces].astype(np.float64)
-    for i in range(0, len(points), 64):
-        p = points[i : i + 64, None, None, :]
-        a, b, c = (tri[None, :, k] - p[:, :, 0] for k in range(3))
-        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
-        det = np.einsum("ntk,ntk->nt", a, np.cross(b, c))
-        den = (
-            la * lb * lc
-            + np.einsum("ntk,ntk->nt", a, b) * lc
-            + np.einsum("ntk,ntk->nt", b, c) * la
-            + np.einsum("ntk,ntk->nt", c, a) * lb
-        )
-        out[i : i + 64] = 2 * np.arctan2(det, den).sum(axis=1) / (4 * np.pi)
-    return out
-
-
 def test_capsules_sit_just_inside_the_skin(builtin_body):
     body = builtin_body
     caps = body.capsules
@@ -261,7 +243,7 @@ def test_capsules_sit_just_inside_the_skin(builtin_body):
     # Points along every capsule axis are inside the mesh.
     t = np.array([0.0, 0.5, 1.0])[None, :, None]
     axis_points = (a[0][:, None] + t * (b[0] - a[0])[:, None]).reshape(-1, 3)
-    assert (_winding(axis_points, body.vertices, body.faces) > 0.5).all()
+    assert (solid_angle_winding(axis_points, body.vertices, body.faces) > 0.5).all()
     # The limb skin lies within about 2 cm outside the capsules.
     d = capsule_distance(body.vertices, a[0], b[0], caps.radius_a, caps.radius_b).min(axis=1)
     limbs = np.isin(body.vertex_part, [i for i, p in enumerate(PARTS) if p[-2:] in ("_l", "_r")])

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from mesh_oracles import solid_angle_winding
 
 from mirrorfit.cloth.mesh_distance import (
     point_triangle_distance,
@@ -39,24 +40,6 @@ def cube(lo=(0.0, 0.0, 0.0), size=1.0, n=4):
         np.round(verts, 9), axis=0, return_index=True, return_inverse=True
     )
     return verts[first], inverse.ravel()[np.concatenate(faces)]
-
-
-def solid_angle_winding(points, verts, faces):
-    """The generalised winding number by summing solid angles (brute force)."""
-    out = []
-    a, b, c = (verts[faces[:, i]] for i in range(3))
-    for p in points:
-        x, y, z = a - p, b - p, c - p
-        lx, ly, lz = (np.linalg.norm(t, axis=1) for t in (x, y, z))
-        num = np.einsum("ij,ij->i", x, np.cross(y, z))
-        den = (
-            lx * ly * lz
-            + np.einsum("ij,ij->i", x, y) * lz
-            + np.einsum("ij,ij->i", y, z) * lx
-            + np.einsum("ij,ij->i", z, x) * ly
-        )
-        out.append(np.arctan2(num, den).sum() / (2 * np.pi))
-    return np.array(out)
 
 
 def test_cube_inside_outside_and_depth():
