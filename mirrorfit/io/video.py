@@ -195,8 +195,13 @@ _FRAME_COUNT = re.compile(rb"frame=\s*(\d+)")
 def count_frames(source: str | Path) -> int:
     """The number of frames of a video file, by counting its video packets (ffmpeg's stream
     copy: nothing is decoded, so it takes milliseconds where imageio-ffmpeg's count, which
-    decodes every frame, costs a whole decoding pass)."""
+    decodes every frame, costs a whole decoding pass), or of a folder of images."""
     source = Path(source)
+    if source.is_dir():
+        n_images = len(_image_files(source))
+        if not n_images:
+            raise InputError(source, "no PNG or JPEG frames in this folder")
+        return n_images
     if not source.is_file():
         raise InputError(source, "no such video file or frame folder")
     cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-i", str(source), "-map", "0:v:0"]
@@ -224,7 +229,7 @@ def probe_video(source: str | Path) -> VideoInfo:
     """Frame count, size and rate of a video file or an image folder, without decoding it."""
     source = Path(source)
     if source.is_dir():
-        files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        files = _image_files(source)
         if not files:
             raise InputError(source, "no PNG or JPEG frames in this folder")
         first = cv2.imread(str(files[0]), cv2.IMREAD_COLOR)

@@ -19,7 +19,7 @@ from mirrorfit.calibrate.select import spread_views, view_features
 from mirrorfit.calibrate.solve import calibrate_intrinsics, world_pose
 from mirrorfit.errors import ConfigError, InputError
 from mirrorfit.io.camera import Camera, write_camera
-from mirrorfit.io.video import IMAGE_SUFFIXES, count_frames, read_frames
+from mirrorfit.io.video import count_frames, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.synth.board import Board
 
@@ -40,10 +40,7 @@ class CalibrateResult:
 
 def frame_count_hint(source: str | Path) -> int | None:
     """About how many frames the clip has (for the progress bar); None when unknown."""
-    source = Path(source)
-    if source.is_dir():
-        return sum(1 for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) or None
-    try:  # packets by stream copy, nothing decoded
+    try:  # images in a folder, or packets by stream copy: nothing decoded
         return count_frames(source)
     except InputError:
         return None  # read_frames reports the problem properly

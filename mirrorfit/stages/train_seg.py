@@ -11,7 +11,7 @@ from mirrorfit import __version__
 from mirrorfit.config import to_dict
 from mirrorfit.errors import InputError
 from mirrorfit.io.masks import mask_indices, mask_name
-from mirrorfit.io.video import count_frames, probe_video
+from mirrorfit.io.video import count_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import TablesConfig
 from mirrorfit.segment.model import save_model
@@ -77,7 +77,7 @@ def run(
     config.validate()
     video, masks = Path(video), Path(masks)
     t0 = time.perf_counter()
-    n_video = probe_video(video).n_frames if video.is_dir() else count_frames(video)
+    n_video = count_frames(video)
     start, stop = frame_range(frames, n_video, video)
     indices = [i for i in mask_indices(masks) if start <= i < stop]
     run_start, run_length = longest_run(indices)
