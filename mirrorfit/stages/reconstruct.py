@@ -27,7 +27,7 @@ from mirrorfit.io.bvh import write_bvh
 from mirrorfit.io.camera import Camera, read_camera
 from mirrorfit.io.features import FeatureSet, FrameFeatures, read_features
 from mirrorfit.io.masks import mask_indices, mask_name, read_mask
-from mirrorfit.io.video import probe_video, read_frames
+from mirrorfit.io.video import count_frames, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.reconstruct.config import ReconstructConfig
 from mirrorfit.reconstruct.fill import frame_ranges, nearest_valid
@@ -323,7 +323,7 @@ def _run(video, rvm, camera, out, masks, features, seg, config, progress) -> Rec
             feature_set = _skin_from_video(stream, feature_set, model, config)
         else:
             fps = feature_set.fps  # describe read it from this video
-            n_video = probe_video(video).n_frames
+            n_video = count_frames(video)
             if n_video != feature_set.n_frames:
                 raise InputError(
                     video, f"has {n_video} frames but the features {feature_set.n_frames}"
