@@ -34,9 +34,9 @@ from mirrorfit.reconstruct.fill import frame_ranges, nearest_valid
 from mirrorfit.reconstruct.limbs import swing_limbs
 from mirrorfit.reconstruct.rigid import anchor_points, rigid_shifts, shift_body, skin_anchors
 from mirrorfit.reconstruct.smooth import smooth_vectors
-from mirrorfit.reconstruct.threads import single_threaded_libraries
 from mirrorfit.skeleton.kinematics import forward_kinematics
 from mirrorfit.skeleton.model import Motion
+from mirrorfit.threads import library_threads
 
 
 @dataclass
@@ -284,7 +284,7 @@ def run(
     config: ReconstructConfig | None = None,
     progress: Progress = no_progress,
 ) -> ReconstructResult:
-    with single_threaded_libraries():
+    with library_threads(opencv=1, blas=1):  # its own threads keep the cores busy
         return _run(video, rvm, camera, out, masks, features, seg, config, progress)
 
 

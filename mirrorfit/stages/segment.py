@@ -24,6 +24,7 @@ from mirrorfit.segment.config import SegmentConfig
 from mirrorfit.segment.features import scaled
 from mirrorfit.segment.model import load_model
 from mirrorfit.segment.segmenter import Segmenter
+from mirrorfit.threads import library_threads
 
 _END = object()
 
@@ -183,10 +184,11 @@ def run(
         segmenter = Segmenter(model.tables, model.config, config, model.backgrounds)
         t0 = time.perf_counter()  # frames/s from here: the start-up is the command's
         thread0, process0 = time.thread_time(), time.process_time()
-        opencv_threads = cv2.getNumThreads()
-        if config.opencv_threads > 0:
-            cv2.setNumThreads(config.opencv_threads)
-        with atomic_dir(out) as tmp, ThreadPoolExecutor(config.writer_threads) as writers:
+        with (
+            library_threads(opencv=config.opencv_threads or None),
+            atomic_dir(out) as tmp,
+            ThreadPoolExecutor(config.writer_threads) as writers,
+        ):
             pending = []
             wait = write_wait = 0.0
             while done < stop - start:
@@ -212,8 +214,6 @@ def run(
     finally:
         decoder.cancelled.set()
         decoder.join()
-        if segmenter is not None:
-            cv2.setNumThreads(opencv_threads)
     seconds = time.perf_counter() - t0
     thread_cpu, process_cpu = time.thread_time() - thread0, time.process_time() - process0
     parts = {k: v / max(done, 1) for k, v in segmenter.seconds.items()}

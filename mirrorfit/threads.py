@@ -1,9 +1,9 @@
-"""Library thread pools held to one thread while `reconstruct` runs its own threads.
+"""Library thread pools (OpenBLAS, OpenCV) held to a few threads while a stage runs its own.
 
-`reconstruct` already keeps the cores busy with its own threads (features, regression) and
-ffmpeg's; OpenBLAS's and OpenCV's pools on top of that only spin and switch (measured at
-1440x1080 from masks on the 2-core machine: 25.7-31.6 ms CPU per frame with OpenBLAS at one
-thread against 31.4-37.1 ms with its default, alternating runs).
+`reconstruct` and `segment` already keep the cores busy with their own threads and ffmpeg's;
+the libraries' pools on top of that only spin and switch (measured at 1440x1080 from masks on
+the 2-core machine: reconstruct 25.7-31.6 ms CPU per frame with OpenBLAS at one thread against
+31.4-37.1 ms with its default, alternating runs).
 """
 
 import ctypes
@@ -38,17 +38,19 @@ def _openblas() -> tuple[object, object] | None:
 
 
 @contextmanager
-def single_threaded_libraries() -> Iterator[None]:
-    """OpenBLAS (when found) and OpenCV at one thread each inside; as they were after."""
-    blas = _openblas()
-    blas_threads = blas[0]() if blas else None
-    cv_threads = cv2.getNumThreads()
+def library_threads(*, opencv: int | None = None, blas: int | None = None) -> Iterator[None]:
+    """OpenCV and OpenBLAS (when found) at the given thread counts inside (None: left as
+    they are); as they were after."""
+    pool = _openblas() if blas else None
+    blas_before = pool[0]() if pool else None
+    cv_before = cv2.getNumThreads()
     try:
-        if blas:
-            blas[1](1)
-        cv2.setNumThreads(1)
+        if pool:
+            pool[1](blas)
+        if opencv:
+            cv2.setNumThreads(opencv)
         yield
     finally:
-        if blas and blas_threads:
-            blas[1](blas_threads)
-        cv2.setNumThreads(cv_threads)
+        if pool and blas_before:
+            pool[1](blas_before)
+        cv2.setNumThreads(cv_before)
