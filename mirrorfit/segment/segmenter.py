@@ -29,6 +29,13 @@ def _full_box(scale: int, box) -> tuple[slice, slice]:
     return slice(ys.start * scale, ys.stop * scale), slice(xs.start * scale, xs.stop * scale)
 
 
+def _median(values: np.ndarray) -> float:
+    """The median of a 1-D array (np.median's NaN check imports numpy.ma, 70 ms at start-up)."""
+    n = len(values)
+    part = np.partition(values, [(n - 1) // 2, n // 2])
+    return 0.5 * float(part[(n - 1) // 2] + part[n // 2])
+
+
 class _Past:
     """One earlier frame: its image and mask, read at any scale inside a box of that scale."""
 
@@ -54,8 +61,9 @@ class _Room:
     UNSEEN = np.float32(-1e4)  # a colour no pixel matches
 
     def __init__(self, image: np.ndarray):
-        self.known = np.isfinite(image[..., 0])
-        self.image = np.where(self.known[..., None], image, self.UNSEEN).astype(np.float32)
+        self.known = image[..., 0] == image[..., 0]  # NaN: unseen
+        self.image = np.array(image, np.float32)  # a copy: patched below
+        cv2.patchNaNs(self.image, float(self.UNSEEN))  # in place, much faster than np.where
         self.brightness = cv2.transform(self.image, np.ones((1, 3), np.float32))
 
     def difference(self, pixels: np.ndarray, box, gain: float) -> np.ndarray:
@@ -82,7 +90,9 @@ class Segmenter:
         if missing:
             raise ValueError(f"the model has no tables at scale 1/{missing[0]}")
         self.levels = {s: LevelTables.build(tables[s], config) for s in config.scales}
-        self.rooms = {s: _Room(image) for s, (image, _) in (backgrounds or {}).items()}
+        self.rooms = {
+            s: _Room(image) for s, (image, _) in (backgrounds or {}).items() if s in config.scales
+        }
         self.background_used = 0  # frames whose coarse solve used the background model
         self._room_gain: float | None = None  # this frame's gain against it
         self._room_on = False  # whether this frame matches the room (its finer scales too)
@@ -167,7 +177,7 @@ class Segmenter:
             return None
         pixels = image.astype(np.float32)
         brightness = cv2.transform(pixels, np.ones((1, 3), np.float32))
-        gain = float(np.median(brightness[away] / np.maximum(room.brightness[box][away], 1)))
+        gain = _median(brightness[away] / np.maximum(room.brightness[box][away], 1))
         if not 1 / MAX_GAIN <= gain <= MAX_GAIN:  # not this room's light
             return None
         self._room_gain = gain
