@@ -132,12 +132,19 @@ def solve(
     n = int(np.count_nonzero(nodes))
     if n == 0:
         return labels
-    # Everything in the coordinates of the image padded by one pixel all round, so that
-    # every neighbour of a node is an index into it (the padding: "outside").
-    wp = w + 2
-    category = np.full((h + 2, wp), _OUTSIDE, np.uint8)
-    category[1:-1, 1:-1] = fixed  # 0, 1: a fixed label
-    category[1:-1, 1:-1][nodes] = _NODE
+    # Where a node lies on the image's border, everything is in the coordinates of the image
+    # padded by one pixel all round, so that every neighbour of a node is an index into it
+    # (the padding: "outside"); otherwise (the usual band, well inside its box) the image's
+    # own coordinates do, and the padded copies are saved.
+    pad = int(nodes[0].any() or nodes[-1].any() or nodes[:, 0].any() or nodes[:, -1].any())
+    wp = w + 2 * pad
+    if pad:
+        category = np.full((h + 2, wp), _OUTSIDE, np.uint8)
+        category[1:-1, 1:-1] = fixed  # 0, 1: a fixed label
+        category[1:-1, 1:-1][nodes] = _NODE
+    else:
+        category = fixed.astype(np.uint8)  # a copy
+        category[nodes] = _NODE
     category = category.ravel()
     pix = np.flatnonzero(category == _NODE)
     index = np.zeros(len(category), np.int32)
@@ -145,7 +152,7 @@ def solve(
     cost = cost.astype(np.float64)
     edges_i, edges_j, edges_w = [], [], []
     if lt.use["N"]:
-        packed = feats.q.pack(feats.hue, feats.sat, feats.gray, pad=1)
+        packed = feats.q.pack(feats.hue, feats.sat, feats.gray, pad=pad)
         for dy, dx in DIRECTIONS[: 2 if connectivity == 4 else 4]:
             to_p, to_q, edge = lt.pair_tables(dy, dx)
             offset = dy * wp + dx

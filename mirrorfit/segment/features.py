@@ -120,10 +120,11 @@ class FrameFeatures:
     (`pix`: flat indices, None: every pixel), as a band solve needs few of them.
     """
 
-    def __init__(self, rgb: np.ndarray, quantiser: Quantiser):
+    def __init__(self, rgb: np.ndarray, quantiser: Quantiser, gray: np.ndarray | None = None):
+        """gray: the image's gray version, where it is already made (cv2's RGB2GRAY)."""
         self.q = quantiser
         self.hue, self.sat, self.value = cv2.split(cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL))
-        self.gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        self.gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY) if gray is None else gray
         self.gx = cv2.convertScaleAbs(cv2.Sobel(self.gray, cv2.CV_16S, 1, 0, ksize=3), alpha=0.25)
         self.gy = cv2.convertScaleAbs(cv2.Sobel(self.gray, cv2.CV_16S, 0, 1, ksize=3), alpha=0.25)
 
@@ -177,6 +178,22 @@ class FrameFeatures:
             self.hue[p], self.sat[p], self.gray[p], self.hue[q], self.sat[q], self.gray[q]
         )
         return diff, p, q
+
+
+class Pyramid:
+    """One frame at every scale a segmenter solves: the whole RGB and gray images, made
+    once (by the decoder's thread in `segment`, beside the solver). A box of the image at
+    1/s is exactly `scaled` of the frame's box: area averaging over whole blocks."""
+
+    def __init__(self, frame: np.ndarray, scales):
+        self.rgb = {1: frame}
+        for scale in sorted(set(scales) - {1}):
+            self.rgb[scale] = scaled(frame, scale)
+        self.gray = {s: cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for s, image in self.rgb.items()}
+
+    @property
+    def frame(self) -> np.ndarray:
+        return self.rgb[1]
 
 
 def scaled(image: np.ndarray, scale: int) -> np.ndarray:

@@ -15,7 +15,7 @@ import numpy as np
 
 from mirrorfit.segment.config import SegmentConfig, TablesConfig
 from mirrorfit.segment.energy import LevelTables, solve, unary
-from mirrorfit.segment.features import FrameFeatures, Quantiser, scaled, scaled_labels
+from mirrorfit.segment.features import FrameFeatures, Pyramid, Quantiser, scaled_labels
 from mirrorfit.segment.postprocess import clean, cut_thin_parts, largest_component, snap_edges
 
 # The room's image matches a frame after a global gain within 1 / MAX_GAIN..MAX_GAIN (the
@@ -37,19 +37,15 @@ def _median(values: np.ndarray) -> float:
 
 
 class _Past:
-    """One earlier frame: its image and mask, read at any scale inside a box of that scale."""
+    """One earlier frame: its gray images and mask, read at any scale inside a box of it."""
 
-    def __init__(self, frame: np.ndarray, mask: np.ndarray, gray: dict[int, np.ndarray]):
-        self.frame, self.mask = frame, mask
+    def __init__(self, pyramid: Pyramid, mask: np.ndarray):
+        self.mask = mask
         self.box = None  # (y, x, h, w) of the mask's foreground at full resolution
-        self._gray = gray  # whole-frame gray images this frame already computed, by scale
+        self._gray = pyramid.gray  # whole-frame gray images, by scale
 
     def gray(self, scale: int, box) -> np.ndarray:
-        if scale in self._gray:
-            return self._gray[scale][box]
-        # Area averaging over whole blocks: the box of the scaled frame is the scaled box.
-        crop = np.ascontiguousarray(self.frame[_full_box(scale, box)])
-        return cv2.cvtColor(scaled(crop, scale), cv2.COLOR_RGB2GRAY)
+        return np.ascontiguousarray(self._gray[scale][box])
 
     def labels(self, scale: int, box) -> np.ndarray:
         return scaled_labels(np.ascontiguousarray(self.mask[_full_box(scale, box)]), scale)
@@ -112,17 +108,18 @@ class Segmenter:
         self.seconds[name] = self.seconds.get(name, 0.0) + now - since
         return now
 
-    def _solve(self, scale: int, image: np.ndarray, nodes, fixed, box) -> np.ndarray:
-        """Labels of `image` (the frame at `scale`, cut to `box`): a cut over `nodes`."""
+    def _solve(self, scale: int, nodes, fixed, box) -> np.ndarray:
+        """Labels of the frame at `scale` inside `box`: a cut over `nodes`."""
         lt = self.levels[scale]
         t = time.thread_time()
-        feats = FrameFeatures(image, self.quantiser)
+        # Contiguous crops: OpenCV and numpy's flat gathers would copy views again and again.
+        image = np.ascontiguousarray(self._pyramid.rgb[scale][box])
+        gray = np.ascontiguousarray(self._pyramid.gray[scale][box])
+        feats = FrameFeatures(image, self.quantiser, gray)
         past = self.history
         prev_gray = past[-1].gray(scale, box) if past else None
         prev1 = past[-1].labels(scale, box) if past else None
         prev2 = past[-2].labels(scale, box) if len(past) > 1 and lt.use["T"] else None
-        if box == self._whole.get(scale):
-            self._gray_now[scale] = feats.gray
         if scale == 1:
             self._fine_gray = (box, feats.gray)  # the edge snap's luma, of this box
         pix = np.flatnonzero(nodes)
@@ -214,32 +211,23 @@ class Segmenter:
             cost -= np.float32(cfg.shape_inside_weight / cfg.shape_scale_px) * deep
         return cost
 
-    def __call__(self, frame: np.ndarray, coarse: np.ndarray | None = None) -> np.ndarray:
-        """The person mask (H, W) uint8, 0/1, of the next frame.
-
-        coarse: the frame at 1/scales[0] (features.scaled), when another thread made it.
-        """
+    def __call__(self, frame: np.ndarray | Pyramid) -> np.ndarray:
+        """The person mask (H, W) uint8, 0/1, of the next frame (RGB, or its Pyramid at
+        this segmenter's scales when another thread made it)."""
         cfg = self.config
+        pyramid = frame if isinstance(frame, Pyramid) else Pyramid(frame, cfg.scales)
+        self._pyramid = frame = pyramid
+        frame = pyramid.frame
         h, w = frame.shape[:2]
         t = time.thread_time()
         first = cfg.scales[0]
         h_first, w_first = h // first, w // first
         everything = (slice(0, h_first), slice(0, w_first))
         search = self._search_box(first, h_first, w_first)
-        # The whole frame at the first scale: its gray image serves the next frame's M.
-        whole = scaled(frame, first) if coarse is None else coarse
-        image = np.ascontiguousarray(whole[search])
-        self._whole = {first: everything}
         self._fine_gray = None
-        self._gray_now = {first: cv2.cvtColor(whole, cv2.COLOR_RGB2GRAY)}
+        shape = pyramid.rgb[first][search].shape[:2]
         labels = np.zeros((h_first, w_first), np.uint8)
-        labels[search] = self._solve(
-            first,
-            image,
-            np.ones(image.shape[:2], bool),
-            np.zeros(image.shape[:2], np.uint8),
-            search,
-        )
+        labels[search] = self._solve(first, np.ones(shape, bool), np.zeros(shape, np.uint8), search)
         t = time.thread_time()
         if cfg.largest_component:
             labels = largest_component(labels)
@@ -268,7 +256,7 @@ class Segmenter:
             keep = cfg.largest_component and len(cfg.scales) > 1
             holes = int(cfg.fill_holes_max_area * h * w)
             mask[box] = clean(np.ascontiguousarray(mask[box]), keep, holes)
-        past = _Past(frame, mask, self._gray_now)
+        past = _Past(pyramid, mask)
         if mask.any():
             x, y, bw, bh = cv2.boundingRect(np.ascontiguousarray(mask[box]))
             past.box = (box[0].start + y, box[1].start + x, bh, bw)
@@ -297,16 +285,14 @@ class Segmenter:
         if up.shape[0] < fy or up.shape[1] < fx:
             up = np.pad(up, ((0, max(0, fy - up.shape[0])), (0, max(0, fx - up.shape[1]))), "edge")
         fixed = np.ascontiguousarray(up[y0 - cy0 * k : fy, x0 - cx0 * k : fx])
-        crop = np.ascontiguousarray(frame[y0 * scale : y1 * scale, x0 * scale : x1 * scale])
         labels = np.zeros((h, w), np.uint8)
         if radius == 0:  # no cut at full resolution: the edge snap places the boundary
-            self._fine_gray = (box, cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY))
+            self._fine_gray = (box, self._pyramid.gray[scale][box])
             labels[box] = fixed
             self._tick(f"band@1/{scale}", t)
             return labels, box
         kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * radius + 1, 2 * radius + 1))
         nodes = cv2.dilate(fixed, kernel) != cv2.erode(fixed, kernel)
-        image = scaled(crop, scale)
         t = self._tick(f"band@1/{scale}", t)
-        labels[box] = self._solve(scale, image, nodes, fixed, box)
+        labels[box] = self._solve(scale, nodes, fixed, box)
         return labels, box

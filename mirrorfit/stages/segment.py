@@ -21,7 +21,7 @@ from mirrorfit.io.masks import write_mask
 from mirrorfit.io.video import count_frames, probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import SegmentConfig
-from mirrorfit.segment.features import scaled
+from mirrorfit.segment.features import Pyramid
 from mirrorfit.segment.model import load_model
 from mirrorfit.segment.segmenter import Segmenter
 from mirrorfit.threads import library_threads
@@ -86,13 +86,12 @@ def rgb_frames(video: Path):
 
 class _Decoder(threading.Thread):
     """Decodes frames start..stop-1 (stop None: to the end, until told) into a bounded queue,
-    each with its image at 1/coarse_scale (the segmenter's first scale), made here beside
-    the solver."""
+    each as its Pyramid at the segmenter's scales, made here beside the solver."""
 
-    def __init__(self, video: Path, start: int, stop: int | None, depth: int, coarse_scale: int):
+    def __init__(self, video: Path, start: int, stop: int | None, depth: int, scales):
         super().__init__(daemon=True)
         self.video, self.start_index, self.stop_index = video, start, stop
-        self.coarse_scale = coarse_scale
+        self.scales = scales
         self.frames: queue.Queue = queue.Queue(maxsize=depth)
         self.cancelled = threading.Event()
 
@@ -103,7 +102,7 @@ class _Decoder(threading.Thread):
                 if self.cancelled.is_set() or (stop is not None and index >= stop):
                     break
                 if index >= self.start_index:
-                    self._put((index, frame, scaled(frame, self.coarse_scale)))
+                    self._put((index, Pyramid(frame, self.scales)))
             self._put(_END)
         except BaseException as exc:  # handed to the solver's thread
             self._put(exc)
@@ -164,7 +163,7 @@ def run(
     # The decoder starts at once, and the frame count beside it: their two ffmpegs open the
     # video while this thread builds the segmenter (the start-up is 0.2-0.3 s shorter).
     first_index = _first_frame(frames)
-    decoder = _Decoder(video, first_index, None, config.queue_frames, config.scales[0])
+    decoder = _Decoder(video, first_index, None, config.queue_frames, config.scales)
     decoder.start()
     counter = ThreadPoolExecutor(1)
     count = counter.submit(_count_frames, video)
@@ -179,7 +178,7 @@ def run(
         frames_in = iter(decoder)
         first = next(frames_in, None)
         if size is None and first is not None:
-            size = (first[1].shape[1], first[1].shape[0])
+            size = (first[1].frame.shape[1], first[1].frame.shape[0])
         if size != tuple(model.frame_size):
             raise InputError(
                 video,
@@ -204,8 +203,8 @@ def run(
                         video,
                         f"--frames {frames or ':'}: the video ended after {start + done} frames",
                     )
-                index, frame, coarse = item
-                mask = segmenter(frame, coarse)  # 0/1: the writer makes it 0/255
+                index, pyramid = item
+                mask = segmenter(pyramid)  # 0/1: the writer makes it 0/255
                 pending.append(writers.submit(write_mask, tmp, index, mask))
                 if len(pending) > 2 * config.writer_threads:
                     t = time.perf_counter()
