@@ -106,6 +106,9 @@ class SegmentConfig:
     # Cut off what hangs on the person by parts thinner than 2 thin_part_px + 1 pixels
     # (postprocess.cut_thin_parts; 0: off).
     thin_part_px: int = 0
+    # The next frames' history gets the cut's labels post-processed too (the edge snap and
+    # the output's post-processing run beside the solver, on the writer's thread).
+    clean_history: bool = True
     connectivity: int = 4  # 4 or 8 neighbours in the graph
     largest_component: bool = True  # keep only the largest foreground component
     fill_holes_max_area: float = 0.0005  # fill background holes up to this share of the image

@@ -8,6 +8,8 @@ previous masks, the previous frame) is the segmenter's own output.
 """
 
 import time
+from collections.abc import Callable
+from functools import partial
 
 import cv2
 import maxflow
@@ -214,6 +216,12 @@ class Segmenter:
     def __call__(self, frame: np.ndarray | Pyramid) -> np.ndarray:
         """The person mask (H, W) uint8, 0/1, of the next frame (RGB, or its Pyramid at
         this segmenter's scales when another thread made it)."""
+        return self.cut(frame)()
+
+    def cut(self, frame: np.ndarray | Pyramid) -> Callable[[], np.ndarray]:
+        """Cuts the next frame; returns the function that finishes its mask (the edge snap
+        and the clean-up), which another thread may run while this one cuts the next frame.
+        The history (the next frames' M, T, shape prior and room) is the cut's labels."""
         cfg = self.config
         pyramid = frame if isinstance(frame, Pyramid) else Pyramid(frame, cfg.scales)
         self._pyramid = frame = pyramid
@@ -239,8 +247,24 @@ class Segmenter:
             labels, box = self._refine(frame, labels, cfg.scales[level], scale, cfg.band_px[level])
             t = time.thread_time()
         mask = labels if labels.shape == (h, w) else np.zeros((h, w), np.uint8)
-        t = self._tick("post", t)
-        snap_box, fine_gray = self._fine_gray or (None, None)
+        if cfg.clean_history and mask.any():
+            mask[box] = self._clean(np.ascontiguousarray(mask[box]), (h, w))
+        past = _Past(pyramid, mask)
+        if mask.any():
+            x, y, bw, bh = cv2.boundingRect(np.ascontiguousarray(mask[box]))
+            past.box = (box[0].start + y, box[1].start + x, bh, bw)
+        self.history = [*self.history[-1:], past]
+        self._tick("post", t)
+        self.frames += 1
+        return partial(self._finish, mask, box, self._fine_gray)
+
+    def _finish(self, labels: np.ndarray, box, fine) -> np.ndarray:
+        """The mask from a frame's cut labels (left as they are: they are its history)."""
+        cfg = self.config
+        t = time.thread_time()
+        mask = labels.copy()
+        h, w = mask.shape
+        snap_box, fine_gray = fine or (None, None)
         if cfg.edge_snap_px > 0 and mask.any() and snap_box is not None:
             mask[snap_box] = snap_edges(
                 fine_gray,
@@ -253,17 +277,16 @@ class Segmenter:
         if cfg.thin_part_px > 0 and mask.any():
             mask[box] = cut_thin_parts(np.ascontiguousarray(mask[box]), cfg.thin_part_px)
         if mask.any():
-            keep = cfg.largest_component and len(cfg.scales) > 1
-            holes = int(cfg.fill_holes_max_area * h * w)
-            mask[box] = clean(np.ascontiguousarray(mask[box]), keep, holes)
-        past = _Past(pyramid, mask)
-        if mask.any():
-            x, y, bw, bh = cv2.boundingRect(np.ascontiguousarray(mask[box]))
-            past.box = (box[0].start + y, box[1].start + x, bh, bw)
-        self.history = [*self.history[-1:], past]
-        self._tick("post", t)
-        self.frames += 1
+            mask[box] = self._clean(np.ascontiguousarray(mask[box]), (h, w))
+        self._tick("clean", t)
         return mask
+
+    def _clean(self, labels: np.ndarray, frame_shape: tuple[int, int]) -> np.ndarray:
+        """Post-processing: the largest component, small holes filled."""
+        cfg = self.config
+        keep = cfg.largest_component and len(cfg.scales) > 1
+        holes = int(cfg.fill_holes_max_area * frame_shape[0] * frame_shape[1])
+        return clean(labels, keep, holes)
 
     def _refine(self, frame, coarse: np.ndarray, coarse_scale: int, scale: int, radius: int):
         """Labels at `scale` from the labels at `coarse_scale`: a cut in a band of `radius`."""

@@ -125,6 +125,10 @@ class _Decoder(threading.Thread):
             yield item
 
 
+def _write_finished(folder: Path, index: int, finish) -> None:
+    write_mask(folder, index, finish())  # 0/1: write_mask makes it 0/255
+
+
 def _count_frames(video: Path) -> tuple[int, tuple[int, int] | None]:
     """The frame count of a video file (its packets, counted without decoding; the decoder
     tells the size) or of a frame folder (with its size)."""
@@ -204,8 +208,8 @@ def run(
                         f"--frames {frames or ':'}: the video ended after {start + done} frames",
                     )
                 index, pyramid = item
-                mask = segmenter(pyramid)  # 0/1: the writer makes it 0/255
-                pending.append(writers.submit(write_mask, tmp, index, mask))
+                finish = segmenter.cut(pyramid)  # the writer finishes the mask
+                pending.append(writers.submit(_write_finished, tmp, index, finish))
                 if len(pending) > 2 * config.writer_threads:
                     t = time.perf_counter()
                     pending.pop(0).result()
