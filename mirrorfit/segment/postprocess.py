@@ -107,15 +107,16 @@ def snap_edges(
     # Integer sums: 8-bit luma over windows up to 15 x 15 fits in 16 bits (255 * 225 < 2^16).
     depth = cv2.CV_16U if (2 * window + 1) ** 2 * 255 < 65536 else cv2.CV_32F
 
-    def box(image, ddepth=depth):
-        return cv2.boxFilter(image, ddepth, size, normalize=False)
-
-    n_in, n_out = box(inner), box(outer)
-    sum_in, sum_out = box(cv2.multiply(gray, inner)), box(cv2.multiply(gray, outer))
+    # The four window sums (person and background counts, and their luma) in one filter
+    # pass over a 4-channel image, and one gather at the ring's pixels.
+    channels = [inner, outer, cv2.multiply(gray, inner), cv2.multiply(gray, outer)]
+    sums = cv2.boxFilter(cv2.merge(channels), depth, size, normalize=False)
     pix = np.flatnonzero(ring)
-    pix = pix[(n_in.ravel()[pix] > 0) & (n_out.ravel()[pix] > 0)]
-    f = sum_in.ravel()[pix] / n_in.ravel()[pix].astype(np.float32)
-    b = sum_out.ravel()[pix] / n_out.ravel()[pix].astype(np.float32)
+    n_in, n_out, sum_in, sum_out = sums.reshape(-1, 4)[pix].astype(np.float32).T
+    seen = (n_in > 0) & (n_out > 0)
+    pix, n_in, n_out, sum_in, sum_out = (v[seen] for v in (pix, n_in, n_out, sum_in, sum_out))
+    f = sum_in / n_in
+    b = sum_out / n_out
     contrast = f - b
     keep = np.abs(contrast) >= min_contrast
     pix, f, b, contrast = pix[keep], f[keep], b[keep], contrast[keep]
