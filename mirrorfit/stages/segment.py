@@ -157,16 +157,9 @@ def run(
     config = config or SegmentConfig()
     config.validate()
     video, model_path = Path(video), Path(model_path)
-    model = load_model(model_path)
-    missing = [s for s in config.scales if s not in model.tables]
-    if missing:
-        raise InputError(
-            model_path,
-            f"the model has no tables at scale 1/{missing[0]} "
-            f"(it has {', '.join(f'1/{s}' for s in sorted(model.tables))})",
-        )
-    # The decoder starts at once, and the frame count beside it: their two ffmpegs open the
-    # video while this thread builds the segmenter (the start-up is 0.2-0.3 s shorter).
+    # The decoder starts first, and the frame count beside it: their two ffmpegs open the
+    # video while this thread reads the model and builds the segmenter (the start-up is
+    # 0.2-0.3 s shorter).
     first_index = _first_frame(frames)
     decoder = _Decoder(video, first_index, None, config.queue_frames, config.scales)
     decoder.start()
@@ -176,6 +169,14 @@ def run(
     done = 0
     segmenter = None
     try:
+        model = load_model(model_path)
+        missing = [s for s in config.scales if s not in model.tables]
+        if missing:
+            raise InputError(
+                model_path,
+                f"the model has no tables at scale 1/{missing[0]} "
+                f"(it has {', '.join(f'1/{s}' for s in sorted(model.tables))})",
+            )
         segmenter = Segmenter(model.tables, model.config, config, model.backgrounds)
         n_video, size = count.result()
         start, stop = frame_range(frames, n_video, video)
