@@ -3,8 +3,12 @@
 Three things run side by side: a thread decodes frames (ffmpeg itself is a process), the
 main thread solves, and a small pool writes the PNGs. Queues are bounded, so memory does not
 grow with the clip's length.
+
+OpenCV, numpy and the segmenter are imported inside the functions that use them: `run`
+starts the decoder's ffmpeg first, so that its start-up (0.2-0.3 s) overlaps theirs.
 """
 
+import itertools
 import queue
 import re
 import threading
@@ -13,18 +17,11 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
+import imageio_ffmpeg
 
 from mirrorfit.errors import InputError
-from mirrorfit.io.atomic import atomic_dir
-from mirrorfit.io.masks import write_mask
-from mirrorfit.io.video import count_frames, probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import SegmentConfig
-from mirrorfit.segment.features import Pyramid
-from mirrorfit.segment.model import load_model
-from mirrorfit.segment.segmenter import Segmenter
-from mirrorfit.threads import library_threads
 
 _END = object()
 
@@ -65,23 +62,38 @@ def frame_range(frames: str | None, n_frames: int, video: Path) -> tuple[int, in
 def rgb_frames(video: Path):
     """RGB frames of a video file or frame folder. Files are decoded to I420 and converted by
     OpenCV (ffmpeg's own RGB conversion is slower and moves twice the bytes through its pipe;
-    the two differ by at most 3 levels); train-seg reads its frames the same way."""
-    if video.is_dir():
+    the two differ by at most 3 levels); train-seg reads its frames the same way.
+
+    The file's ffmpeg starts at the first next(), before OpenCV and numpy are imported."""
+    if not video.is_file():  # a frame folder, or nothing: read_frames says which
+        from mirrorfit.io.video import read_frames
+
+        yield from read_frames(video)
+        return
+    # io.video.read_frames' file branch, on imageio-ffmpeg directly (io.video imports OpenCV).
+    try:
+        reader = imageio_ffmpeg.read_frames(str(video), pix_fmt="yuv420p", bits_per_pixel=12)
+        meta = next(reader)
+    except (OSError, RuntimeError, StopIteration) as exc:
+        raise InputError(video, f"not a readable video ({str(exc).splitlines()[0]})") from None
+    import cv2
+    import numpy as np
+
+    width, height = meta["size"]
+    if width % 2 or height % 2:  # odd frame sizes have no I420
+        reader.close()
+        from mirrorfit.io.video import read_frames
+
         yield from read_frames(video)
         return
     try:
-        frames = read_frames(video, "yuv420p")
-        first = next(frames, None)
-    except InputError as exc:
-        if "even width" not in str(exc):
-            raise
-        yield from read_frames(video)  # odd frame sizes have no I420
-        return
-    if first is None:
-        return
-    yield cv2.cvtColor(first, cv2.COLOR_YUV2RGB_I420)
-    for frame in frames:
-        yield cv2.cvtColor(frame, cv2.COLOR_YUV2RGB_I420)
+        for raw in reader:
+            i420 = np.frombuffer(raw, dtype=np.uint8).reshape(height * 3 // 2, width)
+            yield cv2.cvtColor(i420, cv2.COLOR_YUV2RGB_I420)
+    except (OSError, RuntimeError) as exc:
+        raise InputError(video, f"video ended with an error ({exc})") from None
+    finally:
+        reader.close()
 
 
 class _Decoder(threading.Thread):
@@ -97,7 +109,14 @@ class _Decoder(threading.Thread):
 
     def run(self) -> None:
         try:
-            for index, frame in enumerate(rgb_frames(self.video)):
+            frames = rgb_frames(self.video)
+            first = next(frames, None)  # ffmpeg starts, beside the caller's imports
+            from mirrorfit.segment.features import Pyramid
+
+            if first is None:
+                self._put(_END)
+                return
+            for index, frame in enumerate(itertools.chain([first], frames)):
                 stop = self.stop_index
                 if self.cancelled.is_set() or (stop is not None and index >= stop):
                     break
@@ -126,6 +145,10 @@ class _Decoder(threading.Thread):
 
 
 def _write_finished(folder: Path, index: int, finish) -> None:
+    import cv2
+
+    from mirrorfit.io.masks import write_mask
+
     # 0/1 -> 0/255 by OpenCV (write_mask's numpy where costs 1.5 ms a frame at 1440x1080)
     write_mask(folder, index, cv2.multiply(finish(), 255))
 
@@ -133,10 +156,18 @@ def _write_finished(folder: Path, index: int, finish) -> None:
 def _count_frames(video: Path) -> tuple[int, tuple[int, int] | None]:
     """The frame count of a video file (its packets, counted without decoding; the decoder
     tells the size) or of a frame folder (with its size)."""
+    from mirrorfit.io.video import count_frames, probe_video
+
     if video.is_dir():
         info = probe_video(video)
         return info.n_frames, info.size
     return count_frames(video), None
+
+
+def _range(frames: str | None, count, video: Path) -> tuple[int, int]:
+    """--frames as (start, stop) once the frame count (a future) is in."""
+    n_video, _ = count.result()
+    return frame_range(frames, n_video, video)
 
 
 def _first_frame(frames: str | None) -> int:
@@ -163,6 +194,12 @@ def run(
     first_index = _first_frame(frames)
     decoder = _Decoder(video, first_index, None, config.queue_frames, config.scales)
     decoder.start()
+    # Imported while the decoder's ffmpeg starts.
+    from mirrorfit.io.atomic import atomic_dir
+    from mirrorfit.segment.model import load_model
+    from mirrorfit.segment.segmenter import Segmenter
+    from mirrorfit.threads import library_threads
+
     counter = ThreadPoolExecutor(1)
     count = counter.submit(_count_frames, video)
     counter.shutdown(wait=False)
@@ -178,13 +215,14 @@ def run(
                 f"(it has {', '.join(f'1/{s}' for s in sorted(model.tables))})",
             )
         segmenter = Segmenter(model.tables, model.config, config, model.backgrounds)
-        n_video, size = count.result()
-        start, stop = frame_range(frames, n_video, video)
-        decoder.stop_index = stop
         frames_in = iter(decoder)
         first = next(frames_in, None)
-        if size is None and first is not None:
-            size = (first[1].frame.shape[1], first[1].frame.shape[0])
+        # The count checks --frames after the first frame's cut (it is not on the start-up's
+        # path), or now where the video has no frame A.
+        start, stop = (first_index, None) if first is not None else _range(frames, count, video)
+        if first is None:
+            raise InputError(video, "the video has no frames")
+        size = (first[1].frame.shape[1], first[1].frame.shape[0])
         if size != tuple(model.frame_size):
             raise InputError(
                 video,
@@ -200,10 +238,12 @@ def run(
         ):
             pending = []
             wait = write_wait = 0.0
-            while done < stop - start:
+            while stop is None or done < stop - start:
                 t = time.perf_counter()
                 item = first if done == 0 else next(frames_in, None)
                 wait += time.perf_counter() - t
+                if item is None and stop is None:
+                    start, stop = _range(frames, count, video)
                 if item is None:
                     raise InputError(
                         video,
@@ -217,6 +257,9 @@ def run(
                     pending.pop(0).result()
                     write_wait += time.perf_counter() - t
                 done += 1
+                if stop is None:
+                    start, stop = _range(frames, count, video)
+                    decoder.stop_index = stop
                 progress(done, stop - start, "segment")
             for job in pending:
                 job.result()
