@@ -257,7 +257,8 @@ def main() -> int:
         variants["coarse solve over the whole frame"] = {"search_margin_px": 0}
         variants["without the edge snap"] = {"edge_snap_px": 0}
         variants["no full-resolution cut (edge snap only)"] = {"band_px": [3, 0]}
-        variants["thin parts cut (1 px)"] = {"thin_part_px": 1}
+        variants["without the thin parts cut"] = {"thin_part_px": 0}
+        variants["history without post-processing"] = {"clean_history": False}
         variants["shape prior's inside bonus"] = {"shape_inside_weight": 1.0}
         variants["8-connected graph"] = {"connectivity": 8}
         for name, cfg in variants.items():

@@ -105,7 +105,7 @@ class SegmentConfig:
     edge_snap_contrast: float = 10.0
     # Cut off what hangs on the person by parts thinner than 2 thin_part_px + 1 pixels
     # (postprocess.cut_thin_parts; 0: off).
-    thin_part_px: int = 0
+    thin_part_px: int = 2  # of the output only (in the history too: worse on dev clips)
     # The next frames' history gets the cut's labels post-processed too (the edge snap and
     # the output's post-processing run beside the solver, on the writer's thread).
     clean_history: bool = True
