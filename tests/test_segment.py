@@ -406,7 +406,8 @@ def test_count_frames_agrees_with_decoding(clip):
     assert count_frames(clip / "video.mp4") == sum(1 for _ in read_frames(clip / "video.mp4"))
 
 
-def test_a_band_cut_equals_the_whole_image_cut_with_the_rest_held(connectivity=4):
+@pytest.mark.parametrize("on_border", [True, False])
+def test_a_band_cut_equals_the_whole_image_cut_with_the_rest_held(on_border, connectivity=4):
     # The band graph folds the pairs with fixed pixels into unaries (and touches the image
     # border): it must give the labels of one cut over every pixel where the pixels
     # outside the band are held at their labels by huge unaries.
@@ -423,7 +424,10 @@ def test_a_band_cut_equals_the_whole_image_cut_with_the_rest_held(connectivity=4
     fixed = np.zeros(frame.shape[:2], np.uint8)
     fixed[40:170, 60:100] = 1
     nodes = cv2.dilate(fixed, np.ones((7, 7), np.uint8)) != cv2.erode(fixed, np.ones((7, 7)))
-    nodes[:, :2] = nodes[-3:, :] = True  # the image border too
+    if on_border:  # the image border too (the graph on the padded image)
+        nodes[:, :2] = nodes[-3:, :] = True
+    else:  # the usual band, inside its box (the graph on the image's own coordinates)
+        assert not (nodes[0].any() or nodes[-1].any() or nodes[:, 0].any() or nodes[:, -1].any())
     cost = rng.normal(0, 2, int(nodes.sum())).astype(np.float32)
     band = solve(level, feats, nodes, fixed, cost, connectivity)
     held = np.where(fixed > 0, -1e6, 1e6).astype(np.float32)
@@ -431,3 +435,43 @@ def test_a_band_cut_equals_the_whole_image_cut_with_the_rest_held(connectivity=4
     whole = solve(level, feats, np.ones_like(nodes), fixed, held.ravel(), connectivity)
     assert np.array_equal(band, whole)
     assert np.array_equal(band[~nodes], fixed[~nodes]) and not np.array_equal(band, fixed)
+
+
+def test_a_pyramid_box_is_the_scaled_box_of_the_frame():
+    # The segmenter crops the decoder's whole scaled images where it scaled crops before:
+    # area averaging over whole blocks makes the two the same, pixel for pixel.
+    from mirrorfit.segment.features import Pyramid, scaled
+
+    frame = np.random.default_rng(4).integers(0, 256, (96, 128, 3), dtype=np.uint8)
+    pyramid = Pyramid(frame, (8, 2, 1))
+    for scale in (2, 8):
+        y0, y1, x0, x1 = 1, 9, 2, 15  # a box at 1/scale
+        crop = frame[y0 * scale : y1 * scale, x0 * scale : x1 * scale]
+        assert np.array_equal(
+            pyramid.rgb[scale][y0:y1, x0:x1], scaled(np.ascontiguousarray(crop), scale)
+        )
+        gray = cv2.cvtColor(pyramid.rgb[scale], cv2.COLOR_RGB2GRAY)
+        assert np.array_equal(pyramid.gray[scale], gray)
+
+
+def test_the_room_gain_median_is_numpys():
+    from mirrorfit.segment.segmenter import _median
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 7, 1000):
+        values = rng.normal(1, 0.1, n).astype(np.float32)
+        assert _median(values) == pytest.approx(float(np.median(values)), rel=1e-6)
+
+
+def test_the_thin_parts_cut_takes_an_objects_rim_off_the_mask():
+    # A 2 px rim of something touching the person (an anti-aliased object edge) goes; the
+    # person's own pixels stay.
+    from mirrorfit.segment.postprocess import cut_thin_parts
+
+    person = np.zeros((120, 120), np.uint8)
+    person[20:100, 40:70] = 1
+    rim = person.copy()
+    rim[50:52, 70:110] = 1  # 2 px thick, hanging on the person's side
+    cut = cut_thin_parts(rim, 2)
+    assert cut[50:52, 75:110].sum() == 0
+    assert np.array_equal(cut & person, person)
