@@ -22,42 +22,38 @@ def clean(labels: np.ndarray, keep_largest: bool = True, max_hole_area: int = 0)
     if not keep_largest and max_hole_area <= 0:
         return labels
     contours, hierarchy = _contours(labels)
-    outers = [i for i in range(len(contours)) if hierarchy[i][3] < 0]
-    if not outers:
+    parents = hierarchy[:, 3]
+    outers = np.flatnonzero(parents < 0)
+    if not len(outers):
         return labels
     if keep_largest:
         keep = [max(outers, key=lambda i: cv2.contourArea(contours[i]))]
         out = np.zeros_like(labels)
+        cv2.drawContours(out, [contours[keep[0]]], 0, 1, cv2.FILLED)
     else:
         keep, out = outers, labels.copy()
-    for outer in keep:
-        # A hole's border is traced on the person pixels around it: fill the hole's polygon
-        # back to background, then redraw its border as person.
-        holes = []
-        child = hierarchy[outer][2]
-        while child >= 0:
-            holes.append(child)
-            child = hierarchy[child][0]
-        if keep_largest:
-            cv2.drawContours(out, [contours[outer]], 0, 1, cv2.FILLED)
-            big = [
-                h
-                for h in holes
-                if max_hole_area <= 0
-                or _hole_pixels(labels, contours[h], max_hole_area) > max_hole_area
-            ]
-        else:
-            small = [
-                h
-                for h in holes
-                if _hole_pixels(labels, contours[h], max_hole_area) <= max_hole_area
-            ]
-            for h in small:
-                cv2.drawContours(out, [contours[h]], 0, 1, cv2.FILLED)
-            big = []
-        for h in big:
-            cv2.drawContours(out, [contours[h]], 0, 0, cv2.FILLED)
-            cv2.drawContours(out, [contours[h]], 0, 1, 1)
+    # A hole's border is traced on the person pixels around it. One of n points is at most
+    # n sqrt(2) long, so it encloses at most n^2 / (2 pi) + 1 pixels: most holes are
+    # smaller than max_hole_area by that bound alone, without measuring them.
+    sure_small = int(np.sqrt(2 * np.pi * max(max_hole_area - 1, 0)))
+
+    def small(h: int) -> bool:
+        border = contours[h]
+        return len(border) <= sure_small or (
+            _hole_pixels(labels, border, max_hole_area) <= max_hole_area
+        )
+
+    holes = np.flatnonzero(np.isin(parents, keep))
+    if keep_largest:
+        # Fill the big holes' polygons back to background, then redraw their borders.
+        big = [contours[h] for h in holes if max_hole_area <= 0 or not small(h)]
+        if big:
+            cv2.drawContours(out, big, -1, 0, cv2.FILLED)
+            cv2.drawContours(out, big, -1, 1, 1)
+    else:
+        filled = [contours[h] for h in holes if small(h)]
+        if filled:
+            cv2.drawContours(out, filled, -1, 1, cv2.FILLED)
     return out
 
 
