@@ -437,21 +437,22 @@ def test_a_band_cut_equals_the_whole_image_cut_with_the_rest_held(on_border, con
     assert np.array_equal(band[~nodes], fixed[~nodes]) and not np.array_equal(band, fixed)
 
 
-def test_a_pyramid_box_is_the_scaled_box_of_the_frame():
-    # The segmenter crops the decoder's whole scaled images where it scaled crops before:
-    # area averaging over whole blocks makes the two the same, pixel for pixel.
+def test_a_pyramid_box_is_the_pyramid_of_the_frames_box():
+    # The segmenter crops the decoder's whole images where it scaled crops before: halving
+    # by area averaging over whole blocks makes the two the same, pixel for pixel.
     from mirrorfit.segment.features import Pyramid, scaled
 
     frame = np.random.default_rng(4).integers(0, 256, (96, 128, 3), dtype=np.uint8)
     pyramid = Pyramid(frame, (8, 2, 1))
+    assert sorted(pyramid.rgb) == [1, 2, 8] and pyramid.rgb[8].shape == (12, 16, 3)
     for scale in (2, 8):
-        y0, y1, x0, x1 = 1, 9, 2, 15  # a box at 1/scale
-        crop = frame[y0 * scale : y1 * scale, x0 * scale : x1 * scale]
-        assert np.array_equal(
-            pyramid.rgb[scale][y0:y1, x0:x1], scaled(np.ascontiguousarray(crop), scale)
-        )
+        y0, y1, x0, x1 = 1, 9, 2, 11  # a box at 1/scale
+        crop = np.ascontiguousarray(frame[y0 * scale : y1 * scale, x0 * scale : x1 * scale])
+        assert np.array_equal(pyramid.rgb[scale][y0:y1, x0:x1], Pyramid(crop, (scale,)).rgb[scale])
         gray = cv2.cvtColor(pyramid.rgb[scale], cv2.COLOR_RGB2GRAY)
         assert np.array_equal(pyramid.gray[scale], gray)
+    # Halving three times is one 8 x 8 area average up to rounding.
+    assert np.abs(pyramid.rgb[8].astype(int) - scaled(frame, 8)).max() <= 1
 
 
 def test_the_room_gain_median_is_numpys():

@@ -181,14 +181,19 @@ class FrameFeatures:
 
 
 class Pyramid:
-    """One frame at every scale a segmenter solves: the whole RGB and gray images, made
-    once (by the decoder's thread in `segment`, beside the solver). A box of the image at
-    1/s is exactly `scaled` of the frame's box: area averaging over whole blocks."""
+    """One frame at every scale a segmenter solves or train-seg learns (powers of two): the
+    whole RGB and gray images, made once (in `segment`, by the decoder's thread, beside the
+    solver). Each level halves the one before by area averaging (OpenCV's fast path: the
+    1/8 image costs a quarter of a direct one); a box aligned to a level's blocks is that
+    level's box of the frame's box, pixel for pixel."""
 
     def __init__(self, frame: np.ndarray, scales):
         self.rgb = {1: frame}
-        for scale in sorted(set(scales) - {1}):
-            self.rgb[scale] = scaled(frame, scale)
+        image, scale = frame, 1
+        while scale < max(scales):
+            image, scale = scaled(image, 2), 2 * scale
+            if scale in scales:
+                self.rgb[scale] = image
         self.gray = {s: cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) for s, image in self.rgb.items()}
 
     @property

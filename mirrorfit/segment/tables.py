@@ -24,8 +24,8 @@ from mirrorfit.segment.config import TablesConfig
 from mirrorfit.segment.features import (
     DIRECTIONS,
     FrameFeatures,
+    Pyramid,
     Quantiser,
-    scaled,
     scaled_labels,
 )
 
@@ -222,8 +222,9 @@ class SegmentationTables:
                 continue
             n_masked += 1
             labels_full = (np.asarray(mask) > 0).astype(np.uint8)
+            pyramid = Pyramid(frame, config.scales)  # the images `segment` sees
             for s in config.scales:
-                feats = FrameFeatures(scaled(frame, s), quantiser)
+                feats = FrameFeatures(pyramid.rgb[s], quantiser, pyramid.gray[s])
                 labels = scaled_labels(labels_full, s)
                 past = history[s]
                 prev_gray, prev1 = (past[-1][0], past[-1][1]) if past else (None, None)
@@ -233,7 +234,7 @@ class SegmentationTables:
                     where = boundary_band(labels, config.fine_band_px)
                 counts[s].add(feats, labels, prev_gray, prev1, prev2, where)
                 if s in backgrounds:
-                    backgrounds[s].add(scaled(frame, s), labels)
+                    backgrounds[s].add(pyramid.rgb[s], labels)
                 history[s] = [*past[-1:], (feats.gray, labels)]
         if n_masked == 0:
             raise ValueError("no masked frame to learn from")
