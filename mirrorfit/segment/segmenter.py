@@ -259,25 +259,32 @@ class Segmenter:
         return partial(self._finish, mask, box, self._fine_gray)
 
     def _finish(self, labels: np.ndarray, box, fine) -> np.ndarray:
-        """The mask from a frame's cut labels (left as they are: they are its history)."""
+        """The mask from a frame's cut labels (left as they are: they are its history).
+
+        All of it happens in `box` (the last scale's box): the labels are 0 outside it."""
         cfg = self.config
         t = time.thread_time()
-        mask = labels.copy()
-        h, w = mask.shape
+        region = np.ascontiguousarray(labels[box])  # a copy
         snap_box, fine_gray = fine or (None, None)
-        if cfg.edge_snap_px > 0 and mask.any() and snap_box is not None:
-            mask[snap_box] = snap_edges(
+        if cfg.edge_snap_px > 0 and region.any() and snap_box is not None:
+            inside = tuple(
+                slice(a.start - b.start, a.stop - b.start)
+                for a, b in zip(snap_box, box, strict=True)
+            )
+            region[inside] = snap_edges(
                 fine_gray,
-                np.ascontiguousarray(mask[snap_box]),
+                np.ascontiguousarray(region[inside]),
                 cfg.edge_snap_px,
                 cfg.edge_snap_window,
                 cfg.edge_snap_contrast,
             )
         t = self._tick("edge snap", t)
-        if cfg.thin_part_px > 0 and mask.any():
-            mask[box] = cut_thin_parts(np.ascontiguousarray(mask[box]), cfg.thin_part_px)
-        if mask.any():
-            mask[box] = self._clean(np.ascontiguousarray(mask[box]), (h, w))
+        if cfg.thin_part_px > 0 and region.any():
+            region = cut_thin_parts(region, cfg.thin_part_px)
+        if region.any():
+            region = self._clean(region, labels.shape)
+        mask = np.zeros_like(labels)
+        mask[box] = region
         self._tick("clean", t)
         return mask
 
