@@ -3,7 +3,6 @@
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mirrorfit.body.bind import guess_unit_cm
 from mirrorfit.errors import ConfigError
@@ -17,6 +16,7 @@ from mirrorfit.evaluate.metrics import (
 from mirrorfit.skeleton.kinematics import forward_kinematics, joint_channels, local_rotations
 from mirrorfit.skeleton.model import Motion, Skeleton
 from mirrorfit.skeleton.roles import find_roles
+from mirrorfit.skeleton.rotations import matrix_to_euler
 
 STILL_DEG = 1e-6  # a rotation channel moving less than this over a motion is not regressed
 
@@ -67,8 +67,8 @@ def _euler_error(truth: Motion, pred: Motion, jt: int, jp: int, rot_t, rot_p) ->
     if order_p != order_t:
         # Another channel layout: read both rotations in the truth's order.
         axes = order_t + "".join(a for a in "XYZ" if a not in order_t)
-        angles_t = Rotation.from_matrix(rot_t).as_euler(axes, degrees=True)[:, : len(order_t)]
-        angles_p = Rotation.from_matrix(rot_p).as_euler(axes, degrees=True)[:, : len(order_t)]
+        angles_t = matrix_to_euler(rot_t, axes)[:, : len(order_t)]
+        angles_p = matrix_to_euler(rot_p, axes)[:, : len(order_t)]
     return np.abs(wrap_degrees(angles_p - angles_t)).mean(axis=1)
 
 

@@ -10,7 +10,6 @@ regression that far off) are left out; blobs are assigned to parts as in the rig
 """
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mirrorfit.io.camera import Camera
 from mirrorfit.reconstruct.rigid import SkinAnchors, anchor_points, assign_blobs
@@ -18,14 +17,15 @@ from mirrorfit.skeleton.kinematics import forward_kinematics, joint_channels
 from mirrorfit.skeleton.model import ROTATION_CHANNELS, Skeleton
 from mirrorfit.skeleton.pose_vector import undistort_pixels
 from mirrorfit.skeleton.roles import find_roles
+from mirrorfit.skeleton.rotations import matrix_to_euler, rotvec_to_matrix
 
 # Each swung part: the joint it swings about (whose rotation channels change).
 PIVOT_ROLES = {"hand_l": "upper_arm_l", "hand_r": "upper_arm_r", "foot_l": "thigh_l",
                "foot_r": "thigh_r"}  # fmt: skip
 
 
-def _rotations_between(a: np.ndarray, b: np.ndarray) -> Rotation:
-    """The smallest rotations taking directions a (N, 3) onto directions b (N, 3)."""
+def _rotations_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation vectors (N, 3) of the smallest rotations taking directions a (N, 3) onto b."""
     a = a / np.linalg.norm(a, axis=1, keepdims=True)
     b = b / np.linalg.norm(b, axis=1, keepdims=True)
     axis = np.cross(a, b)
@@ -33,7 +33,7 @@ def _rotations_between(a: np.ndarray, b: np.ndarray) -> Rotation:
     cos = np.einsum("ij,ij->i", a, b)
     angle = np.arctan2(sin, cos)
     unit = np.divide(axis, sin[:, None], out=np.zeros_like(axis), where=sin[:, None] > 1e-12)
-    return Rotation.from_rotvec(unit * angle[:, None])
+    return unit * angle[:, None]
 
 
 def _targets_on_rays(
@@ -106,12 +106,12 @@ def swing_limbs(
         pivot, end = world_pos[frames, pivot_joint], points[frames, p]
         target = _targets_on_rays(pivot, end, camera.center[None], rays)
         swing = _rotations_between(end - pivot, target - pivot)
-        angle = np.degrees(swing.magnitude())
+        angle = np.degrees(np.linalg.norm(swing, axis=1))
         ok = (angle <= max_swing_deg) & (angle > 1e-6)
         if not ok.any():
             continue
         frames = frames[ok]
-        swing = Rotation.from_rotvec(swing.as_rotvec()[ok] * share).as_matrix()
+        swing = rotvec_to_matrix(swing[ok] * share)
         parent = skeleton.parents[pivot_joint]
         parent_rot = world_rot[frames, parent] if parent >= 0 else np.eye(3)[None]
         local = np.swapaxes(parent_rot, 1, 2) @ swing @ world_rot[frames, pivot_joint]
@@ -129,7 +129,7 @@ def _nearest_euler(rotation: np.ndarray, order: str, previous: np.ndarray) -> np
     triples (three distinct axes: (a, b, c) and (a + 180, 180 - b, c + 180)) the one nearer
     `previous` (N, 3), each angle moved by whole turns next to its previous value
     (Euler-angle errors and the BVH's continuity see the same pose as the same angles)."""
-    angles = Rotation.from_matrix(rotation).as_euler(order, degrees=True)
+    angles = matrix_to_euler(rotation, order)
     options = [angles]
     if len(order) == 3 and len(set(order)) == 3:
         options.append(np.stack([angles[:, 0] + 180, 180 - angles[:, 1], angles[:, 2] + 180], 1))

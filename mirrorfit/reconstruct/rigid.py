@@ -9,9 +9,9 @@ exact for a translation at the parts' own depths.
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from mirrorfit.io.camera import Camera
+from mirrorfit.reconstruct.assign import min_cost_pairs
 from mirrorfit.reconstruct.config import RigidConfig
 from mirrorfit.skeleton.model import POSITION_CHANNELS, Skeleton
 from mirrorfit.skeleton.pose_vector import undistort_pixels
@@ -85,7 +85,7 @@ def assign_blobs(
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     dist = np.linalg.norm(projected[:, None, :] - blobs[None, :, :], axis=-1)
     cost = np.where(dist <= gate_px, dist, _FAR)
-    parts, found = linear_sum_assignment(cost)
+    parts, found = min_cost_pairs(cost)
     keep = cost[parts, found] < _FAR
     return parts[keep].astype(np.int64), found[keep].astype(np.int64)
 

@@ -1,9 +1,9 @@
 """Forward kinematics and channel <-> rotation conversion, vectorised over frames."""
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mirrorfit.skeleton.model import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton
+from mirrorfit.skeleton.rotations import euler_to_matrix, matrix_to_euler
 
 
 def joint_channels(skeleton: Skeleton, values: np.ndarray, joint: int):
@@ -30,7 +30,7 @@ def local_rotations(skeleton: Skeleton, values: np.ndarray) -> np.ndarray:
     for j in range(skeleton.n_joints):
         _, angles, order = joint_channels(skeleton, values, j)
         if order:
-            rot[:, j] = Rotation.from_euler(order, angles, degrees=True).as_matrix()
+            rot[:, j] = euler_to_matrix(order, angles)
     return rot
 
 
@@ -91,11 +91,11 @@ def set_rotations(skeleton: Skeleton, values: np.ndarray, local_rot: np.ndarray)
         order = skeleton.rotation_order(j)
         if len(order) < 3:
             # Fewer than three rotation channels can only hold rotations about those axes.
-            full = Rotation.from_matrix(local_rot[:, j]).as_euler(
-                order + "".join(a for a in "XYZ" if a not in order), degrees=True
+            full = matrix_to_euler(
+                local_rot[:, j], order + "".join(a for a in "XYZ" if a not in order)
             )[:, : len(order)]
         else:
-            full = Rotation.from_matrix(local_rot[:, j]).as_euler(order, degrees=True)
+            full = matrix_to_euler(local_rot[:, j], order)
         out[:, rot_cols] = np.degrees(np.unwrap(np.radians(full), axis=0))
     return out
 

@@ -14,12 +14,12 @@ is given. The joint's parent (all above it is constant) is taken as in the train
 """
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mirrorfit.errors import ConfigError
 from mirrorfit.io.camera import Camera
 from mirrorfit.skeleton.kinematics import forward_kinematics
 from mirrorfit.skeleton.model import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton
+from mirrorfit.skeleton.rotations import euler_to_matrix, matrix_to_euler
 
 CONSTANT_DEG = 1e-6  # a channel that moves less than this over the training motion is constant
 
@@ -120,9 +120,9 @@ class PoseEncoder:
     def _turn_top(self, angles_deg: np.ndarray, turn: np.ndarray) -> np.ndarray:
         """The top joint's Euler angles (F, 3) after premultiplying its world rotation by `turn`."""
         parent = self._top_parent_rot
-        local = Rotation.from_euler(self._top_order, angles_deg, degrees=True).as_matrix()
+        local = euler_to_matrix(self._top_order, angles_deg)
         turned = parent.T @ turn @ parent @ local
-        return Rotation.from_matrix(turned).as_euler(self._top_order, degrees=True)
+        return matrix_to_euler(turned, self._top_order)
 
     def _choose_root(self, skeleton: Skeleton, moving: np.ndarray, joint_columns) -> int:
         if self.root is not None:

@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mirrorfit.skeleton.kinematics import local_rotations, set_rotations
 from mirrorfit.skeleton.model import ROTATION_CHANNELS, Motion, Skeleton
@@ -39,7 +38,10 @@ def resample(motion: Motion, fps: float) -> Motion:
     values = motion.values
     lerped = values[before] * (1 - weight[:, None]) + values[after] * weight[:, None]
 
-    # Slerp every joint at once: start * (start^-1 end) ** weight.
+    # Slerp every joint at once: start * (start^-1 end) ** weight. scipy.spatial is imported
+    # here, not with the package: it costs every command's start-up about 0.4 s.
+    from scipy.spatial.transform import Rotation
+
     rot = local_rotations(skeleton, values)  # (F, J, 3, 3)
     start = Rotation.from_matrix(rot[before].reshape(-1, 3, 3))
     end = Rotation.from_matrix(rot[after].reshape(-1, 3, 3))
