@@ -74,3 +74,26 @@ def test_nearest_by_argmin_agrees_with_a_full_sort():
     order = np.argsort(d2, axis=1)[:, :5]
     assert np.array_equal(index, order)
     assert np.allclose(dist, np.take_along_axis(d2, order, axis=1))
+
+
+def test_read_ahead_gives_the_same_frames_and_stops_when_closed(video):
+    plain = [frame.data.copy() for frame in VideoFrames(video)]
+    ahead = VideoFrames(video, read_ahead=2)
+    assert ahead.size == (160, 120) and ahead.fps == pytest.approx(25)
+    assert [frame.data.tobytes() for frame in ahead] == [d.tobytes() for d in plain]
+    early = VideoFrames(video, read_ahead=1)
+    next(iter(early))
+    early.close()  # ffmpeg still has frames to give: its reading thread must end
+    assert not early._thread.is_alive()
+
+
+def test_read_ahead_reports_an_unreadable_video_at_first_use(tmp_path):
+    from mirrorfit.errors import InputError
+
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"not a video")
+    frames = VideoFrames(bad, read_ahead=4)  # ffmpeg starts in the reading thread
+    with pytest.raises(InputError, match="not a readable video"):
+        _ = frames.size
+    with pytest.raises(InputError, match="not a readable video"):
+        next(iter(frames))

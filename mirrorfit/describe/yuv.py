@@ -9,6 +9,8 @@ converter truncates: its values are higher by 0-2 levels (measured on a synth cl
 0.4 levels from ffmpeg's rgb24 frames (max 2).
 """
 
+import queue
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +22,7 @@ import numpy as np
 from mirrorfit.errors import InputError
 
 ROUNDING_OFFSET = 1  # levels subtracted after OpenCV's conversion (see the module doc)
+_END = object()  # the read-ahead queue's last item
 
 
 @dataclass
@@ -77,10 +80,34 @@ class YuvFrame:
 class VideoFrames:
     """One pass over a video file with a single ffmpeg start: `fps` (None when unknown),
     `size`, and iteration over its frames, `YuvFrame`s (RGB arrays for odd frame sizes,
-    which 4:2:0 cannot hold, or without `yuv`). `close()` stops ffmpeg early."""
+    which 4:2:0 cannot hold, or without `yuv`). `close()` stops ffmpeg early.
 
-    def __init__(self, path: str | Path, yuv: bool = True):
+    With `read_ahead` > 0 a thread starts ffmpeg, waits for its header and reads up to that
+    many frames ahead, so that the caller's start-up (loading a model, importing modules)
+    overlaps ffmpeg's own and its first frames' decoding: otherwise ffmpeg blocks on a full
+    pipe until the first frame is asked for. Errors then surface at the first use.
+    """
+
+    def __init__(self, path: str | Path, yuv: bool = True, read_ahead: int = 0):
         self.path = Path(path)
+        self._want_yuv = yuv
+        self._reader = None
+        self._header = threading.Event()
+        self._error: BaseException | None = None
+        self._stop = threading.Event()
+        self._thread = None
+        if read_ahead > 0:
+            self._queue: queue.Queue = queue.Queue(maxsize=read_ahead)
+            self._thread = threading.Thread(target=self._read_ahead, daemon=True)
+            self._thread.name = "video-read-ahead"
+            self._thread.start()
+            self._frames = self._queued()
+        else:
+            self._open()
+            self._frames = self._decoded()
+
+    def _open(self) -> None:
+        yuv = self._want_yuv
         try:
             meta = None
             if yuv:
@@ -99,9 +126,24 @@ class VideoFrames:
             problem = text[0] if text else exc
             raise InputError(self.path, f"not a readable video ({problem})") from None
         self.yuv = yuv
-        self.fps = float(meta.get("fps") or 0.0) or None
-        self.size = tuple(int(v) for v in meta["size"])
-        self._frames = self._decoded()
+        self._fps = float(meta.get("fps") or 0.0) or None
+        self._size = tuple(int(v) for v in meta["size"])
+        self._header.set()
+
+    def _wait_header(self) -> None:
+        self._header.wait()
+        if self._error is not None and not hasattr(self, "_size"):
+            raise self._error
+
+    @property
+    def fps(self) -> float | None:
+        self._wait_header()
+        return self._fps
+
+    @property
+    def size(self) -> tuple[int, int]:
+        self._wait_header()
+        return self._size
 
     def _decoded(self) -> Iterator[np.ndarray | YuvFrame]:
         width, height = self.size
@@ -116,9 +158,48 @@ class VideoFrames:
         finally:
             self._reader.close()
 
+    def _read_ahead(self) -> None:
+        """The reading thread: header, then frames into the queue, then `_END`."""
+        try:
+            self._open()
+            frames = self._decoded()
+            try:
+                for frame in frames:
+                    if not self._put(frame):
+                        return
+            finally:
+                frames.close()
+        except BaseException as exc:  # handed to the caller's thread
+            self._error = exc
+            self._header.set()
+        self._put(_END)
+
+    def _put(self, item) -> bool:
+        """Queue an item, giving up (False) once the caller has closed the video."""
+        while not self._stop.is_set():
+            try:
+                self._queue.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def _queued(self) -> Iterator[np.ndarray | YuvFrame]:
+        while True:
+            item = self._queue.get()
+            if item is _END:
+                if self._error is not None:
+                    raise self._error
+                return
+            yield item
+
     def __iter__(self) -> Iterator[np.ndarray | YuvFrame]:
         return self._frames
 
     def close(self) -> None:
         self._frames.close()
-        self._reader.close()  # also when no frame was read (the generator above never ran)
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+        elif self._reader is not None:
+            self._reader.close()  # also when no frame was read (the generator never ran)

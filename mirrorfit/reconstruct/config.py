@@ -74,6 +74,7 @@ class ReconstructConfig:
     chunk_frames: int = 32  # frames regressed together (in a thread beside the features)
     workers: int = 2  # threads computing per-frame features and skin blobs
     read_ahead: int = 8  # decoded frames and masks queued ahead of the workers
+    decode_ahead: int = 16  # frames ffmpeg may decode ahead (start-up overlaps it)
     rigid: RigidConfig = field(default_factory=RigidConfig)
     limbs: LimbConfig = field(default_factory=LimbConfig)
     temporal: TemporalConfig = field(default_factory=TemporalConfig)
@@ -86,6 +87,8 @@ class ReconstructConfig:
             raise ConfigError(f"reconstruct.workers must be within 1..64, got {self.workers}")
         if self.read_ahead < 1:
             raise ConfigError("reconstruct.read_ahead must be >= 1")
+        if self.decode_ahead < 0:
+            raise ConfigError("reconstruct.decode_ahead must be >= 0")
         self.rigid.validate()
         self.limbs.validate()
         self.temporal.validate()

@@ -103,23 +103,27 @@ class _Track:
 class _VideoStream:
     """One pass over a video: its frame rate (None for a frame folder) and its frames, from a
     single ffmpeg start (each start costs a few tenths of a second): RGB arrays, or with
-    `yuv` `YuvFrame`s, converted to RGB only where they are looked at."""
+    `yuv` `YuvFrame`s, converted to RGB only where they are looked at. With `read_ahead`,
+    ffmpeg starts and decodes in a thread of its own while the caller goes on."""
 
-    def __init__(self, path: Path, yuv: bool = False):
+    def __init__(self, path: Path, yuv: bool = False, read_ahead: int = 0):
         self.path = path
-        self.fps: float | None = None
+        self._video = None
         if path.is_dir():
             self._frames = read_frames(path)
             return
-        self._video = VideoFrames(path, yuv=yuv)
-        self.fps = self._video.fps
+        self._video = VideoFrames(path, yuv=yuv, read_ahead=read_ahead)
         self._frames = iter(self._video)
+
+    @property
+    def fps(self) -> float | None:
+        return self._video.fps if self._video is not None else None
 
     def __iter__(self) -> Iterator[np.ndarray | YuvFrame]:
         return self._frames
 
     def close(self) -> None:
-        if hasattr(self, "_video"):
+        if self._video is not None:
             self._video.close()
 
 
@@ -299,8 +303,13 @@ def _run(video, rvm, camera, out, masks, features, seg, config, progress) -> Rec
     start = time.perf_counter()
     cpu_start = _cpu_seconds()
     seconds: dict[str, float] = {}
-    # From masks, ffmpeg starts decoding (in its own process) while the model loads.
-    early = _VideoStream(video, yuv=True) if masks is not None and video.is_file() else None
+    # From masks, ffmpeg starts and decodes (its own process, read by a thread) while the
+    # model loads.
+    early = (
+        _VideoStream(video, yuv=True, read_ahead=config.decode_ahead)
+        if masks is not None and video.is_file()
+        else None
+    )
     try:
         model = _load_model(rvm)
         seconds["load model"] = time.perf_counter() - start
@@ -349,14 +358,19 @@ def _run(video, rvm, camera, out, masks, features, seg, config, progress) -> Rec
             # meanwhile; chunks are added to the track in order.
             regressed: deque = deque()
             with ThreadPoolExecutor(1, thread_name_prefix="regress") as regress:
-                for frame, frame_size in _stream_features(stream, folder, model, config):
-                    chunk.append(frame)
-                    if len(chunk) == config.chunk_frames:
-                        regressed.append(regress.submit(_regress, model, chunk, frame_size, fps))
-                        chunk = []
-                    while regressed and regressed[0].done():
-                        track.extend(regressed.popleft().result())
-                        progress(track.n_frames, None, "reconstruct")
+                try:
+                    for frame, frame_size in _stream_features(stream, folder, model, config):
+                        chunk.append(frame)
+                        if len(chunk) == config.chunk_frames:
+                            regressed.append(
+                                regress.submit(_regress, model, chunk, frame_size, fps)
+                            )
+                            chunk = []
+                        while regressed and regressed[0].done():
+                            track.extend(regressed.popleft().result())
+                            progress(track.n_frames, None, "reconstruct")
+                finally:
+                    stream.close()  # stops ffmpeg (and its reading thread) on an error too
                 if chunk:
                     regressed.append(regress.submit(_regress, model, chunk, frame_size, fps))
                 while regressed:
