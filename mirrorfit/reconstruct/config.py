@@ -45,10 +45,32 @@ class LimbConfig:
     max_swing_deg: float = 90.0  # larger swings are left out (a wrong blob is likelier)
     share: float = 0.5  # the part of each swing applied (1: onto the ray; validation: 1 worse)
     legs: bool = True  # feet swing the legs too (else only hands swing the arms)
+    # "swing": the limb turns about its shoulder (hip), its bend kept; "reach": two-bone IK,
+    # the hand (foot) moved `share` of the way to its ray's nearest point, the elbow (knee)
+    # bent to reach it and the limb swung onto it.
+    method: str = "swing"
+    # After the swing, the forearm (shin) swings about the elbow (knee) by this share of
+    # the rest of the way onto the ray (0: the bend as regressed).
+    elbow_share: float = 0.0
+    # The corrected limbs' joint rotations smoothed over time afterwards (Gaussian sigma in
+    # seconds; 0: none).
+    smooth_s: float = 0.0
 
     def validate(self) -> None:
+        if self.method not in ("swing", "reach"):
+            raise ConfigError(
+                f"reconstruct.limbs.method must be 'swing' or 'reach', got {self.method!r}"
+            )
         if not 0 < self.share <= 1:
             raise ConfigError(f"reconstruct.limbs.share must be within (0, 1], got {self.share}")
+        if not 0 <= self.smooth_s <= 2:
+            raise ConfigError(
+                f"reconstruct.limbs.smooth_s must be within [0, 2], got {self.smooth_s}"
+            )
+        if not 0 <= self.elbow_share <= 1:
+            raise ConfigError(
+                f"reconstruct.limbs.elbow_share must be within [0, 1], got {self.elbow_share}"
+            )
         if not 0 < self.gate <= 1:
             raise ConfigError(f"reconstruct.limbs.gate must be within (0, 1], got {self.gate}")
         if not 0 < self.max_swing_deg <= 180:

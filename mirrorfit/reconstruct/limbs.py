@@ -67,42 +67,32 @@ def swing_limbs(
     max_swing_deg: float,
     share: float = 1.0,
     parts: tuple[str, ...] = tuple(PIVOT_ROLES),
+    about_middle: bool = False,
 ) -> tuple[np.ndarray, int]:
     """Channel values (F, C) with matched limbs swung onto their blobs, and the number of
     limbs swung. blobs: per frame (K, 2) pixel centroids; boxes (F, 4); gate: the share of
     the box height within which a blob may be a part's; share: the part of each swing's
-    angle applied (1: onto the ray); parts: which of hand_l, hand_r, foot_l, foot_r swing."""
-    roles = find_roles(skeleton)
-    swung_parts = [
-        (p, roles[PIVOT_ROLES[part]])
-        for p, part in enumerate(anchors.parts)
-        if part in PIVOT_ROLES and part in parts and PIVOT_ROLES[part] in roles
-    ]
+    angle applied (1: onto the ray); parts: which of hand_l, hand_r, foot_l, foot_r swing;
+    about_middle: the forearm (shin) swings about the elbow (knee) instead of the whole
+    limb about the shoulder (hip)."""
     out = np.array(values, dtype=np.float64, copy=True)
+    roles = find_roles(skeleton)
+    swung_parts = _limb_parts(anchors, roles, parts, with_middle=about_middle)
+    if about_middle:
+        swung_parts = [(p, middle, None) for p, _, middle in swung_parts]
     if not swung_parts:
         return out, 0
     world_pos, world_rot = forward_kinematics(skeleton, out)
     points = anchor_points(anchors, world_pos, world_rot)  # (F, P, 3)
-    pixels, depth = camera.project(points)
-    # Blobs to parts per frame (as the rigid step), then every matched limb at once.
-    matches = []  # (frame, part, blob pixel)
-    for f in range(len(out)):
-        centres = np.asarray(blobs[f], dtype=np.float64).reshape(-1, 2)
-        if len(centres) == 0 or boxes[f, 3] <= 0:
-            continue
-        visible = np.flatnonzero(depth[f] > 0)
-        parts_found, found = assign_blobs(pixels[f, visible], centres, gate * boxes[f, 3])
-        matches += [(f, visible[i], centres[j]) for i, j in zip(parts_found, found, strict=True)]
-    starts = skeleton.channel_start()
+    matches = _match_blobs(points, blobs, boxes, camera, gate)
     k_inv = np.linalg.inv(camera.K)
     n_swung = 0
-    for p, pivot_joint in swung_parts:
+    for p, pivot_joint, _ in swung_parts:
         chosen = [(f, xy) for f, part, xy in matches if part == p]
         if not chosen:
             continue
         frames = np.array([f for f, _ in chosen])
-        ideal = undistort_pixels(camera, np.array([xy for _, xy in chosen]))
-        rays = np.c_[ideal, np.ones(len(ideal))] @ k_inv.T @ camera.R  # world directions
+        rays = _world_rays(camera, np.array([xy for _, xy in chosen]), k_inv)
         pivot, end = world_pos[frames, pivot_joint], points[frames, p]
         target = _targets_on_rays(pivot, end, camera.center[None], rays)
         swing = _rotations_between(end - pivot, target - pivot)
@@ -115,13 +105,150 @@ def swing_limbs(
         parent = skeleton.parents[pivot_joint]
         parent_rot = world_rot[frames, parent] if parent >= 0 else np.eye(3)[None]
         local = np.swapaxes(parent_rot, 1, 2) @ swing @ world_rot[frames, pivot_joint]
-        _, _, order = joint_channels(skeleton, out[:1], pivot_joint)
-        names = skeleton.channels[pivot_joint]
-        columns = [starts[pivot_joint] + i for i, c in enumerate(names)
-                   if c in ROTATION_CHANNELS]  # fmt: skip
-        out[np.ix_(frames, columns)] = _nearest_euler(local, order, out[np.ix_(frames, columns)])
+        _set_rotation(out, skeleton, pivot_joint, frames, local)
         n_swung += len(frames)
     return out, n_swung
+
+
+# Each limb's middle joint (the elbow or knee: whose rotation bends the limb).
+MIDDLE_ROLES = {"hand_l": "forearm_l", "hand_r": "forearm_r", "foot_l": "shin_l",
+                "foot_r": "shin_r"}  # fmt: skip
+
+
+def _limb_parts(anchors: SkinAnchors, roles: dict, parts, with_middle: bool) -> list:
+    """(anchor index, pivot joint, middle joint or None) of each limb to correct."""
+    found = []
+    for p, part in enumerate(anchors.parts):
+        if part not in PIVOT_ROLES or part not in parts or PIVOT_ROLES[part] not in roles:
+            continue
+        middle = roles.get(MIDDLE_ROLES[part])
+        if with_middle and middle is None:
+            continue
+        found.append((p, roles[PIVOT_ROLES[part]], middle))
+    return found
+
+
+def _match_blobs(points, blobs, boxes, camera: Camera, gate: float) -> list:
+    """(frame, part, blob pixel) of every part matched to a blob (as the rigid step)."""
+    pixels, depth = camera.project(points)
+    matches = []
+    for f in range(len(points)):
+        centres = np.asarray(blobs[f], dtype=np.float64).reshape(-1, 2)
+        if len(centres) == 0 or boxes[f, 3] <= 0:
+            continue
+        visible = np.flatnonzero(depth[f] > 0)
+        parts_found, found = assign_blobs(pixels[f, visible], centres, gate * boxes[f, 3])
+        matches += [(f, visible[i], centres[j]) for i, j in zip(parts_found, found, strict=True)]
+    return matches
+
+
+def _world_rays(camera: Camera, pixels: np.ndarray, k_inv: np.ndarray) -> np.ndarray:
+    """(N, 3) world directions of the viewing rays through pixels (N, 2)."""
+    ideal = undistort_pixels(camera, pixels)
+    return np.c_[ideal, np.ones(len(ideal))] @ k_inv.T @ camera.R
+
+
+def _set_rotation(out, skeleton: Skeleton, joint: int, frames, local: np.ndarray) -> None:
+    """Write local rotations (N, 3, 3) into the joint's rotation channels of `frames`."""
+    _, _, order = joint_channels(skeleton, out[:1], joint)
+    start = skeleton.channel_start()[joint]
+    columns = [start + i for i, c in enumerate(skeleton.channels[joint]) if c in ROTATION_CHANNELS]
+    out[np.ix_(frames, columns)] = _nearest_euler(local, order, out[np.ix_(frames, columns)])
+
+
+def reach_limbs(
+    skeleton: Skeleton,
+    values: np.ndarray,
+    anchors: SkinAnchors,
+    blobs: list[np.ndarray],
+    boxes: np.ndarray,
+    camera: Camera,
+    gate: float,
+    max_swing_deg: float,
+    share: float = 1.0,
+    parts: tuple[str, ...] = tuple(PIVOT_ROLES),
+) -> tuple[np.ndarray, int]:
+    """Two-bone IK onto the blobs: channel values (F, C) with each matched limb's hand
+    (foot) moved `share` of the way to the nearest point of its blob's viewing ray (so it
+    keeps about its regressed depth), by bending the elbow (knee) in the limb's own bend
+    plane to the new shoulder-hand distance and swinging the limb about the shoulder (hip);
+    and the number of limbs moved. Only the upper and lower limb's rotation channels change.
+    Moves whose swing or bend exceeds `max_swing_deg`, and straight limbs that would have to
+    bend (no bend plane), are left out."""
+    out = np.array(values, dtype=np.float64, copy=True)
+    roles = find_roles(skeleton)
+    limbs = _limb_parts(anchors, roles, parts, with_middle=True)
+    if not limbs:
+        return out, 0
+    world_pos, world_rot = forward_kinematics(skeleton, out)
+    points = anchor_points(anchors, world_pos, world_rot)
+    matches = _match_blobs(points, blobs, boxes, camera, gate)
+    k_inv = np.linalg.inv(camera.K)
+    n_moved = 0
+    for p, pivot_joint, middle_joint in limbs:
+        chosen = [(f, xy) for f, part, xy in matches if part == p]
+        if not chosen:
+            continue
+        frames = np.array([f for f, _ in chosen])
+        rays = _world_rays(camera, np.array([xy for _, xy in chosen]), k_inv)
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        pivot = world_pos[frames, pivot_joint]
+        middle = world_pos[frames, middle_joint]
+        end = points[frames, p]
+        along = np.einsum("ij,ij->i", end - camera.center[None], rays)
+        target = camera.center[None] + along[:, None] * rays  # the ray's point nearest the end
+        target = end + share * (target - end)
+        upper = np.linalg.norm(middle - pivot, axis=1)
+        lower = np.linalg.norm(end - middle, axis=1)
+        margin = 1e-3 * (upper + lower)
+        reach = np.clip(
+            np.linalg.norm(target - pivot, axis=1),
+            np.abs(upper - lower) + margin,
+            upper + lower - margin,
+        )
+        # Bend: the angle at the middle joint for that reach (law of cosines), in the plane
+        # of the limb as regressed.
+        u = (pivot - middle) / upper[:, None]
+        w = end - middle
+        v = w - np.einsum("ij,ij->i", w, u)[:, None] * u
+        v_norm = np.linalg.norm(v, axis=1)
+        bend_now = np.arctan2(v_norm, np.einsum("ij,ij->i", w, u))
+        bend_new = np.arccos(
+            np.clip((upper**2 + lower**2 - reach**2) / (2 * upper * lower), -1.0, 1.0)
+        )
+        v_unit = np.divide(v, v_norm[:, None], out=np.zeros_like(v), where=v_norm[:, None] > 0)
+        new_end = middle + lower[:, None] * (
+            np.cos(bend_new)[:, None] * u + np.sin(bend_new)[:, None] * v_unit
+        )
+        bend = _rotations_between(w, new_end - middle)
+        swing = _rotations_between(new_end - pivot, target - pivot)
+        bend_deg = np.degrees(np.abs(bend_new - bend_now))
+        has_plane = v_norm > 1e-6 * lower
+        ok = (along > 0) & has_plane & (bend_deg <= max_swing_deg)
+        ok &= np.degrees(swing.magnitude()) <= max_swing_deg
+        if not ok.any():
+            continue
+        frames = frames[ok]
+        swing_m, bend_m = swing.as_matrix()[ok], bend.as_matrix()[ok]
+        pivot_rot = world_rot[frames, pivot_joint]
+        parent = skeleton.parents[pivot_joint]
+        parent_rot = world_rot[frames, parent] if parent >= 0 else np.eye(3)[None]
+        _set_rotation(
+            out, skeleton, pivot_joint, frames, np.swapaxes(parent_rot, 1, 2) @ swing_m @ pivot_rot
+        )
+        # The middle joint's parent swings with the limb, so its local rotation takes the
+        # bend alone.
+        mid_parent_rot = world_rot[frames, skeleton.parents[middle_joint]]
+        mid_rot = world_rot[frames, middle_joint]
+        _set_rotation(
+            out,
+            skeleton,
+            middle_joint,
+            frames,
+            np.swapaxes(mid_parent_rot, 1, 2) @ bend_m @ mid_rot,
+        )
+        n_moved += len(frames)
+    return out, n_moved
 
 
 def _nearest_euler(rotation: np.ndarray, order: str, previous: np.ndarray) -> np.ndarray:
@@ -136,3 +263,46 @@ def _nearest_euler(rotation: np.ndarray, order: str, previous: np.ndarray) -> np
     near = [previous + (o - previous + 180.0) % 360.0 - 180.0 for o in options]
     cost = np.stack([np.abs(n - previous).sum(axis=1) for n in near])
     return np.stack(near)[np.argmin(cost, axis=0), np.arange(len(previous))]
+
+
+def smooth_joint_rotations(
+    skeleton: Skeleton,
+    values: np.ndarray,
+    joints: list[int],
+    frame_times: np.ndarray,
+    sigma_s: float,
+) -> np.ndarray:
+    """Channel values (F, C) with the local rotations of `joints` smoothed over time: a
+    Gaussian of `sigma_s` seconds over the rotation matrices, projected back onto rotations
+    (the limb corrections act frame by frame, on the frames whose blobs matched; this keeps
+    them from flickering). Euler angles stay next to their previous values."""
+    out = np.array(values, dtype=np.float64, copy=True)
+    if sigma_s <= 0 or len(out) < 2:
+        return out
+    t = np.asarray(frame_times, dtype=np.float64)
+    step = float(np.median(np.diff(t)))
+    half = max(1, int(np.ceil(3.0 * sigma_s / max(step, 1e-9))))
+    frames = np.arange(len(out))
+    for joint in joints:
+        _, angles, order = joint_channels(skeleton, out, joint)
+        if not order:
+            continue
+        rot = Rotation.from_euler(order, angles, degrees=True).as_matrix()
+        total = np.zeros_like(rot)
+        for k in range(-half, half + 1):
+            lo, hi = max(0, -k), min(len(t), len(t) - k)
+            w = np.exp(-0.5 * ((t[lo + k : hi + k] - t[lo:hi]) / sigma_s) ** 2)
+            total[lo:hi] += w[:, None, None] * rot[lo + k : hi + k]
+        u, _, vt = np.linalg.svd(total)
+        fix = np.ones((len(out), 3))
+        fix[:, 2] = np.sign(np.linalg.det(u @ vt))
+        _set_rotation(out, skeleton, joint, frames, u @ (fix[:, :, None] * vt))
+    return out
+
+
+def limb_joints(skeleton: Skeleton, parts: tuple[str, ...]) -> list[int]:
+    """The upper and middle joints (shoulder, elbow; hip, knee) of the named limbs."""
+    roles = find_roles(skeleton)
+    names = [PIVOT_ROLES[p] for p in parts if p in PIVOT_ROLES]
+    names += [MIDDLE_ROLES[p] for p in parts if p in MIDDLE_ROLES]
+    return [roles[n] for n in names if n in roles]

@@ -31,7 +31,12 @@ from mirrorfit.io.video import count_frames, read_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.reconstruct.config import ReconstructConfig
 from mirrorfit.reconstruct.fill import frame_ranges, nearest_valid
-from mirrorfit.reconstruct.limbs import swing_limbs
+from mirrorfit.reconstruct.limbs import (
+    limb_joints,
+    reach_limbs,
+    smooth_joint_rotations,
+    swing_limbs,
+)
 from mirrorfit.reconstruct.rigid import anchor_points, rigid_shifts, shift_body, skin_anchors
 from mirrorfit.reconstruct.smooth import smooth_vectors
 from mirrorfit.skeleton.kinematics import forward_kinematics
@@ -412,18 +417,24 @@ def _poses(track: _Track, model, camera: Camera, frame_time: float, config, vide
         )
         corrected = int(np.count_nonzero(matched))
         if config.limbs.enabled:
-            swung, _ = swing_limbs(
-                skeleton,
-                motion.values,
-                anchors,
-                [track.skin_xy[i] for i in good],
-                boxes[good],
-                camera,
-                config.limbs.gate,
-                config.limbs.max_swing_deg,
-                config.limbs.share,
-                ("hand_l", "hand_r") + ("foot_l", "foot_r") * config.limbs.legs,
-            )
+            limbs = config.limbs
+            blobs = [track.skin_xy[i] for i in good]
+            parts = ("hand_l", "hand_r") + ("foot_l", "foot_r") * limbs.legs
+            correct_limbs = reach_limbs if limbs.method == "reach" else swing_limbs
+            swung, _ = correct_limbs(
+                skeleton, motion.values, anchors, blobs, boxes[good], camera, limbs.gate,
+                limbs.max_swing_deg, limbs.share, parts,
+            )  # fmt: skip
+            if limbs.elbow_share > 0:
+                swung, _ = swing_limbs(
+                    skeleton, swung, anchors, blobs, boxes[good], camera, limbs.gate,
+                    limbs.max_swing_deg, limbs.elbow_share, parts, about_middle=True,
+                )  # fmt: skip
+            if limbs.smooth_s > 0:
+                swung = smooth_joint_rotations(
+                    skeleton, swung, limb_joints(skeleton, parts), good * frame_time,
+                    limbs.smooth_s,
+                )  # fmt: skip
             motion = Motion(skeleton, swung, frame_time)
     # Every frame takes its nearest valid frame's pose (valid frames their own).
     rank = np.searchsorted(good, nearest_valid(valid))
