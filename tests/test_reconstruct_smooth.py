@@ -28,3 +28,11 @@ def test_frames_across_a_long_gap_do_not_pull_each_other():
     x = np.r_[np.zeros(10), np.ones(10)][:, None]
     out = smooth_vectors(x, t, 0.1)
     assert np.allclose(out[:10], 0) and np.allclose(out[10:], 1)
+
+
+def test_a_clip_shorter_than_the_window_is_smoothed_over_what_it_has():
+    vectors = np.arange(10.0).reshape(5, 2)
+    out = smooth_vectors(vectors, np.arange(5) / 25.0, 0.12)  # a window of 19 frames
+    assert out.shape == vectors.shape and np.all(np.isfinite(out))
+    assert np.all(np.diff(out[:, 0]) > 0)  # still in order, pulled toward the middle
+    assert np.ptp(out[:, 0]) < np.ptp(vectors[:, 0])

@@ -281,7 +281,8 @@ def smooth_joint_rotations(
         return out
     t = np.asarray(frame_times, dtype=np.float64)
     step = float(np.median(np.diff(t)))
-    half = max(1, int(np.ceil(3.0 * sigma_s / max(step, 1e-9))))
+    # At most the clip's length: a longer window's shifts would hold no frame pairs.
+    half = min(max(1, int(np.ceil(3.0 * sigma_s / max(step, 1e-9)))), len(t) - 1)
     frames = np.arange(len(out))
     for joint in joints:
         _, angles, order = joint_channels(skeleton, out, joint)

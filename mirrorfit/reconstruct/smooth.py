@@ -21,7 +21,8 @@ def smooth_vectors(
         return out
     t = np.asarray(frame_times, dtype=np.float64)
     step = float(np.median(np.diff(t)))
-    half = max(1, int(np.ceil(3.0 * sigma_s / max(step, 1e-9))))
+    # At most the clip's length: a longer window's shifts would hold no frame pairs.
+    half = min(max(1, int(np.ceil(3.0 * sigma_s / max(step, 1e-9)))), len(t) - 1)
     rows = vectors[:, columns]
     total = np.zeros_like(rows)
     weight = np.zeros(len(t))
