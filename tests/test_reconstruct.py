@@ -121,9 +121,11 @@ def test_the_rigid_correction_moves_the_body_but_not_its_angles(trained, tmp_pat
     assert np.allclose(moved.values[:, rotation], plain.values[:, rotation])
     root = starts[0] + np.arange(3)
     assert np.abs(moved.values[:, root] - plain.values[:, root]).max() > 0
-    # The limb swing turns upper arms and thighs only, the rest as the rigid correction left it.
+    # The limb corrections turn upper arms, forearms, thighs and shins only, the rest as the
+    # rigid correction left it.
     roles = find_roles(sk)
-    pivots = [roles[r] for r in ("upper_arm_l", "upper_arm_r", "thigh_l", "thigh_r")]
+    limbs = ("upper_arm", "forearm", "thigh", "shin")
+    pivots = [roles[f"{r}_{side}"] for r in limbs for side in "lr"]
     swing_columns = {starts[j] + k for j in pivots for k in range(len(sk.channels[j]))}
     changed = set(np.flatnonzero(np.any(np.abs(swung.values - moved.values) > 1e-6, axis=0)))
     assert changed and changed <= swing_columns

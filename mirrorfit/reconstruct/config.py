@@ -50,11 +50,12 @@ class LimbConfig:
     # bent to reach it and the limb swung onto it.
     method: str = "swing"
     # After the swing, the forearm (shin) swings about the elbow (knee) by this share of
-    # the rest of the way onto the ray (0: the bend as regressed).
-    elbow_share: float = 0.0
-    # The corrected limbs' joint rotations smoothed over time afterwards (Gaussian sigma in
-    # seconds; 0: none).
-    smooth_s: float = 0.0
+    # the rest of the way onto the ray (0: the bend as regressed), and the corrected limbs'
+    # joint rotations are smoothed over time (Gaussian sigma in seconds; 0: none). Validated
+    # together (docs/bench_pose.md, session 13): fc+hog PA-MPJPE 53.7 -> 52.4 mm (fold A)
+    # and 106.3 -> 103.9 mm (fold B), the silhouette 60.0 -> 59.2 and 105.7 -> 104.2.
+    elbow_share: float = 0.5
+    smooth_s: float = 0.04
 
     def validate(self) -> None:
         if self.method not in ("swing", "reach"):
