@@ -143,3 +143,17 @@ def test_smoothing_the_limb_rotations_removes_flicker_and_keeps_the_rest():
     others = [c for c in range(noisy.shape[1]) if c not in cols]
     np.testing.assert_array_equal(smoothed[:, others], noisy[:, others])
     assert np.array_equal(smooth_joint_rotations(skeleton, noisy, joints, times, 0.0), noisy)
+
+
+def test_parts_left_over_may_share_a_blob_within_the_gate():
+    from mirrorfit.reconstruct.limbs import _match_blobs
+
+    camera = front_camera(0.0, 10.0)
+    # Two hands close together (one skin blob between them) and a foot far below.
+    points = np.array([[[-0.1, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, -3.0, 0.0]]])
+    blob = camera.project(np.array([[0.0, 0.0, 0.0]]))[0]
+    boxes = np.array([[0.0, 0.0, 100.0, 200.0]])
+    alone = _match_blobs(points, [blob], boxes, camera, 0.25)
+    shared = _match_blobs(points, [blob], boxes, camera, 0.25, shared=True)
+    assert len(alone) == 1
+    assert sorted(part for _, part, _ in shared) == [0, 1]  # both hands, not the far foot

@@ -41,7 +41,9 @@ class LimbConfig:
     # 58.9 -> 53.7 mm with styles old+sad held out, 112.3 -> 106.3 mm with giant+musical and
     # six motions held out; the angle error unchanged (6.05 -> 6.06, 11.23 -> 11.18 deg).
     enabled: bool = True
-    gate: float = 0.25  # a blob farther than this share of the box height from a part is not it
+    # A blob farther than this share of the box height from a part is not it (0.35 with the
+    # elbow swing and smoothing: fold A 52.4 -> 51.5 mm, fold B 103.9 -> 101.1 against 0.25).
+    gate: float = 0.35
     max_swing_deg: float = 90.0  # larger swings are left out (a wrong blob is likelier)
     share: float = 0.5  # the part of each swing applied (1: onto the ray; validation: 1 worse)
     legs: bool = True  # feet swing the legs too (else only hands swing the arms)
@@ -52,9 +54,12 @@ class LimbConfig:
     # After the swing, the forearm (shin) swings about the elbow (knee) by this share of
     # the rest of the way onto the ray (0: the bend as regressed), and the corrected limbs'
     # joint rotations are smoothed over time (Gaussian sigma in seconds; 0: none). Validated
-    # together (docs/bench_pose.md, session 13): fc+hog PA-MPJPE 53.7 -> 52.4 mm (fold A)
-    # and 106.3 -> 103.9 mm (fold B), the silhouette 60.0 -> 59.2 and 105.7 -> 104.2.
+    # (docs/bench_pose.md, session 13), at gate 0.25: fc+hog PA-MPJPE 53.7 -> 52.4 mm (fold
+    # A) and 106.3 -> 103.9 mm (fold B), the silhouette 60.0 -> 59.2 and 105.7 -> 104.2.
     elbow_share: float = 0.5
+    # A hand (foot) the one-to-one matching left without a blob shares its nearest blob
+    # within the gate (two hands together, a hand at the face make one blob).
+    shared_blobs: bool = False
     smooth_s: float = 0.04
 
     def validate(self) -> None:

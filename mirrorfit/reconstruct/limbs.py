@@ -68,13 +68,15 @@ def swing_limbs(
     share: float = 1.0,
     parts: tuple[str, ...] = tuple(PIVOT_ROLES),
     about_middle: bool = False,
+    shared_blobs: bool = False,
 ) -> tuple[np.ndarray, int]:
     """Channel values (F, C) with matched limbs swung onto their blobs, and the number of
     limbs swung. blobs: per frame (K, 2) pixel centroids; boxes (F, 4); gate: the share of
     the box height within which a blob may be a part's; share: the part of each swing's
     angle applied (1: onto the ray); parts: which of hand_l, hand_r, foot_l, foot_r swing;
     about_middle: the forearm (shin) swings about the elbow (knee) instead of the whole
-    limb about the shoulder (hip)."""
+    limb about the shoulder (hip); shared_blobs: a part left without a blob by the one-to-one
+    matching may share its nearest one within the gate."""
     out = np.array(values, dtype=np.float64, copy=True)
     roles = find_roles(skeleton)
     swung_parts = _limb_parts(anchors, roles, parts, with_middle=about_middle)
@@ -84,7 +86,7 @@ def swing_limbs(
         return out, 0
     world_pos, world_rot = forward_kinematics(skeleton, out)
     points = anchor_points(anchors, world_pos, world_rot)  # (F, P, 3)
-    matches = _match_blobs(points, blobs, boxes, camera, gate)
+    matches = _match_blobs(points, blobs, boxes, camera, gate, shared_blobs)
     k_inv = np.linalg.inv(camera.K)
     n_swung = 0
     for p, pivot_joint, _ in swung_parts:
@@ -128,8 +130,10 @@ def _limb_parts(anchors: SkinAnchors, roles: dict, parts, with_middle: bool) -> 
     return found
 
 
-def _match_blobs(points, blobs, boxes, camera: Camera, gate: float) -> list:
-    """(frame, part, blob pixel) of every part matched to a blob (as the rigid step)."""
+def _match_blobs(points, blobs, boxes, camera: Camera, gate: float, shared: bool = False) -> list:
+    """(frame, part, blob pixel) of every part matched to a blob (as the rigid step, one to
+    one); with `shared`, a part left over then takes its nearest blob within the gate even
+    if another part has it (two hands together, a hand at the face: one blob)."""
     pixels, depth = camera.project(points)
     matches = []
     for f in range(len(points)):
@@ -137,8 +141,14 @@ def _match_blobs(points, blobs, boxes, camera: Camera, gate: float) -> list:
         if len(centres) == 0 or boxes[f, 3] <= 0:
             continue
         visible = np.flatnonzero(depth[f] > 0)
-        parts_found, found = assign_blobs(pixels[f, visible], centres, gate * boxes[f, 3])
+        gate_px = gate * boxes[f, 3]
+        parts_found, found = assign_blobs(pixels[f, visible], centres, gate_px)
         matches += [(f, visible[i], centres[j]) for i, j in zip(parts_found, found, strict=True)]
+        if shared:
+            for i in np.setdiff1d(np.arange(len(visible)), parts_found):
+                dist = np.linalg.norm(centres - pixels[f, visible[i]], axis=1)
+                if dist.min() <= gate_px:
+                    matches.append((f, visible[i], centres[np.argmin(dist)]))
     return matches
 
 
@@ -167,6 +177,7 @@ def reach_limbs(
     max_swing_deg: float,
     share: float = 1.0,
     parts: tuple[str, ...] = tuple(PIVOT_ROLES),
+    shared_blobs: bool = False,
 ) -> tuple[np.ndarray, int]:
     """Two-bone IK onto the blobs: channel values (F, C) with each matched limb's hand
     (foot) moved `share` of the way to the nearest point of its blob's viewing ray (so it
@@ -182,7 +193,7 @@ def reach_limbs(
         return out, 0
     world_pos, world_rot = forward_kinematics(skeleton, out)
     points = anchor_points(anchors, world_pos, world_rot)
-    matches = _match_blobs(points, blobs, boxes, camera, gate)
+    matches = _match_blobs(points, blobs, boxes, camera, gate, shared_blobs)
     k_inv = np.linalg.inv(camera.K)
     n_moved = 0
     for p, pivot_joint, middle_joint in limbs:

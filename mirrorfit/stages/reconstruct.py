@@ -423,12 +423,13 @@ def _poses(track: _Track, model, camera: Camera, frame_time: float, config, vide
             correct_limbs = reach_limbs if limbs.method == "reach" else swing_limbs
             swung, _ = correct_limbs(
                 skeleton, motion.values, anchors, blobs, boxes[good], camera, limbs.gate,
-                limbs.max_swing_deg, limbs.share, parts,
+                limbs.max_swing_deg, limbs.share, parts, shared_blobs=limbs.shared_blobs,
             )  # fmt: skip
             if limbs.elbow_share > 0:
                 swung, _ = swing_limbs(
                     skeleton, swung, anchors, blobs, boxes[good], camera, limbs.gate,
                     limbs.max_swing_deg, limbs.elbow_share, parts, about_middle=True,
+                    shared_blobs=limbs.shared_blobs,
                 )  # fmt: skip
             if limbs.smooth_s > 0:
                 swung = smooth_joint_rotations(
