@@ -69,6 +69,7 @@ def swing_limbs(
     parts: tuple[str, ...] = tuple(PIVOT_ROLES),
     about_middle: bool = False,
     shared_blobs: bool = False,
+    world: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, int]:
     """Channel values (F, C) with matched limbs swung onto their blobs, and the number of
     limbs swung. blobs: per frame (K, 2) pixel centroids; boxes (F, 4); gate: the share of
@@ -76,7 +77,8 @@ def swing_limbs(
     angle applied (1: onto the ray); parts: which of hand_l, hand_r, foot_l, foot_r swing;
     about_middle: the forearm (shin) swings about the elbow (knee) instead of the whole
     limb about the shoulder (hip); shared_blobs: a part left without a blob by the one-to-one
-    matching may share its nearest one within the gate."""
+    matching may share its nearest one within the gate; world: the joints' world positions
+    and rotations for `values` when the caller has them (saves a forward kinematics)."""
     out = np.array(values, dtype=np.float64, copy=True)
     roles = find_roles(skeleton)
     swung_parts = _limb_parts(anchors, roles, parts, with_middle=about_middle)
@@ -84,7 +86,7 @@ def swing_limbs(
         swung_parts = [(p, middle, None) for p, _, middle in swung_parts]
     if not swung_parts:
         return out, 0
-    world_pos, world_rot = forward_kinematics(skeleton, out)
+    world_pos, world_rot = forward_kinematics(skeleton, out) if world is None else world
     points = anchor_points(anchors, world_pos, world_rot)  # (F, P, 3)
     matches = _match_blobs(points, blobs, boxes, camera, gate, shared_blobs)
     k_inv = np.linalg.inv(camera.K)
@@ -178,6 +180,7 @@ def reach_limbs(
     share: float = 1.0,
     parts: tuple[str, ...] = tuple(PIVOT_ROLES),
     shared_blobs: bool = False,
+    world: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, int]:
     """Two-bone IK onto the blobs: channel values (F, C) with each matched limb's hand
     (foot) moved `share` of the way to the nearest point of its blob's viewing ray (so it
@@ -191,7 +194,7 @@ def reach_limbs(
     limbs = _limb_parts(anchors, roles, parts, with_middle=True)
     if not limbs:
         return out, 0
-    world_pos, world_rot = forward_kinematics(skeleton, out)
+    world_pos, world_rot = forward_kinematics(skeleton, out) if world is None else world
     points = anchor_points(anchors, world_pos, world_rot)
     matches = _match_blobs(points, blobs, boxes, camera, gate, shared_blobs)
     k_inv = np.linalg.inv(camera.K)

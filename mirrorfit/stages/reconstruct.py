@@ -424,6 +424,7 @@ def _poses(track: _Track, model, camera: Camera, frame_time: float, config, vide
             swung, _ = correct_limbs(
                 skeleton, motion.values, anchors, blobs, boxes[good], camera, limbs.gate,
                 limbs.max_swing_deg, limbs.share, parts, shared_blobs=limbs.shared_blobs,
+                world=(world_pos + shifts[:, None], world_rot),  # the shift moves every joint
             )  # fmt: skip
             if limbs.elbow_share > 0:
                 swung, _ = swing_limbs(
