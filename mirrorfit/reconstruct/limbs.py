@@ -7,6 +7,12 @@ skin blob says where it is in the image. The smallest rotation of the upper arm 
 the hand onto the ray keeps the arm's length and elbow angle and changes only the upper
 arm's rotation channels. Swings larger than `max_swing_deg` (a wrong blob more likely than a
 regression that far off) are left out; blobs are assigned to parts as in the rigid step.
+
+Then (reconstruct's defaults) the forearm (shin) swings about the elbow (knee) the same way,
+which changes the bend, and the corrected joints' rotations are smoothed over time, since the
+corrections act frame by frame and only where a blob matched. `reach_limbs` is a two-bone IK
+alternative (hand kept at its regressed depth, elbow bent to reach the ray); on validation
+it did worse than the swing: the blob fixes the hand across the image, not its depth.
 """
 
 import numpy as np
