@@ -23,7 +23,7 @@ from mirrorfit.skeleton.kinematics import forward_kinematics, joint_channels
 from mirrorfit.skeleton.model import ROTATION_CHANNELS, Skeleton
 from mirrorfit.skeleton.pose_vector import undistort_pixels
 from mirrorfit.skeleton.roles import find_roles
-from mirrorfit.skeleton.rotations import matrix_to_euler, rotvec_to_matrix
+from mirrorfit.skeleton.rotations import euler_to_matrix, matrix_to_euler, rotvec_to_matrix
 
 # Each swung part: the joint it swings about (whose rotation channels change).
 PIVOT_ROLES = {"hand_l": "upper_arm_l", "hand_r": "upper_arm_r", "foot_l": "thigh_l",
@@ -245,11 +245,11 @@ def reach_limbs(
         bend_deg = np.degrees(np.abs(bend_new - bend_now))
         has_plane = v_norm > 1e-6 * lower
         ok = (along > 0) & has_plane & (bend_deg <= max_swing_deg)
-        ok &= np.degrees(swing.magnitude()) <= max_swing_deg
+        ok &= np.degrees(np.linalg.norm(swing, axis=1)) <= max_swing_deg
         if not ok.any():
             continue
         frames = frames[ok]
-        swing_m, bend_m = swing.as_matrix()[ok], bend.as_matrix()[ok]
+        swing_m, bend_m = rotvec_to_matrix(swing[ok]), rotvec_to_matrix(bend[ok])
         pivot_rot = world_rot[frames, pivot_joint]
         parent = skeleton.parents[pivot_joint]
         parent_rot = world_rot[frames, parent] if parent >= 0 else np.eye(3)[None]
@@ -308,7 +308,7 @@ def smooth_joint_rotations(
         _, angles, order = joint_channels(skeleton, out, joint)
         if not order:
             continue
-        rot = Rotation.from_euler(order, angles, degrees=True).as_matrix()
+        rot = euler_to_matrix(order, angles)
         total = np.zeros_like(rot)
         for k in range(-half, half + 1):
             lo, hi = max(0, -k), min(len(t), len(t) - k)
