@@ -103,8 +103,10 @@ class SegmentConfig:
     edge_snap_px: int = 2
     edge_snap_window: int = 3
     edge_snap_contrast: float = 10.0
-    # Cut off what hangs on the person by parts thinner than 2 thin_part_px + 1 pixels
-    # (postprocess.cut_thin_parts; 0: off).
+    # Cut off what hangs on the person by parts thinner than 2 r + 1 pixels, r = thin_part_px
+    # at 1080 rows, scaled with the frame's height and rounded down (postprocess.
+    # cut_thin_parts; 0: off). At 480x360 it is off: there it cut wrists (the demo's pose
+    # error 2.02 -> 2.57 deg).
     thin_part_px: int = 2  # of the output only (in the history too: worse on dev clips)
     # The next frames' history gets the cut's labels post-processed too (the edge snap and
     # the output's post-processing run beside the solver, on the writer's thread).

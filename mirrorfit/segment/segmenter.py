@@ -23,6 +23,7 @@ from mirrorfit.segment.postprocess import clean, cut_thin_parts, largest_compone
 # The room's image matches a frame after a global gain within 1 / MAX_GAIN..MAX_GAIN (the
 # light's flicker); farther, the frame is not of this room.
 MAX_GAIN = 1.25
+THIN_PART_ROWS = 1080  # the frame height thin_part_px is given for
 
 
 def _full_box(scale: int, box) -> tuple[slice, slice]:
@@ -279,8 +280,10 @@ class Segmenter:
                 cfg.edge_snap_contrast,
             )
         t = self._tick("edge snap", t)
-        if cfg.thin_part_px > 0 and region.any():
-            region = cut_thin_parts(region, cfg.thin_part_px)
+        # A radius for 1080 rows: smaller frames have thinner wrists (off below 540 rows).
+        thin_radius = cfg.thin_part_px * labels.shape[0] // THIN_PART_ROWS
+        if thin_radius > 0 and region.any():
+            region = cut_thin_parts(region, thin_radius)
         if region.any():
             region = self._clean(region, labels.shape)
         mask = np.zeros_like(labels)
