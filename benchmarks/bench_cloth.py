@@ -162,6 +162,7 @@ def main(argv=None) -> int:
             "vertices": t.vertices,
             "render_vertices": t.render_vertices,
             "guard_events": d.guard_events,
+            "two_thread_frames": t.two_thread_frames,
             **stats.as_dict(),
         }
         rows.append(row)

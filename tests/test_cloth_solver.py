@@ -219,7 +219,9 @@ def test_kernels_match_the_numpy_reference(pin, pinch, relative, overrides):
 def test_colour_parallel_sweeps_equal_the_in_order_sweep_bit_for_bit(scene):
     # The finger scene is one where the strain guard acts (see below).
     mesh, capsules = curtain_and_finger() if scene == "finger" else sheet(12)
-    params = SolverParams(strain_limit_contact_weight=0.25 if scene == "contact weight" else 1.0)
+    params = SolverParams(
+        strain_limit_contact_weight=0.25 if scene == "contact weight" else 1.0, cpu_parts=1
+    )
     frames = []
     for serial in (True, False):
         sim = solver(mesh, capsules, params, serial=serial)
@@ -230,6 +232,55 @@ def test_colour_parallel_sweeps_equal_the_in_order_sweep_bit_for_bit(scene):
             out.append(sim.simulate(DT, 4))
         frames.append(np.array(out))
     assert np.array_equal(frames[0], frames[1])
+
+
+@pytest.mark.parametrize("scene", ["sheet", "finger"])
+def test_two_threads_step_the_garment_as_one_thread_does_bit_for_bit(scene):
+    # The garment in two parts (and the boundary between them after both): the thread count
+    # is a matter of speed, never of the result.
+    import taichi as ti
+
+    if ti.lang.impl.current_cfg().cpu_max_num_threads < 2:
+        pytest.skip("Taichi runs one CPU thread here")
+    mesh, capsules = curtain_and_finger() if scene == "finger" else sheet(12)
+    frames = []
+    for threads in (1, 2):
+        sim = solver(mesh, capsules, SolverParams(cpu_parts=2), adaptive_threads=False)
+        sim.threads = threads
+        out = []
+        for f in range(10):
+            pos, rot = finger_track(f, 4) if scene == "finger" else still_track(4)
+            sim.set_pose_track(pos, rot)
+            out.append(sim.simulate(DT, 4))
+        frames.append(np.array(out))
+        if threads == 2:
+            assert sim.frames_two_threads + sim.stalls == 10
+    assert np.array_equal(frames[0], frames[1])
+
+
+def test_the_parts_split_the_garment_and_their_own_constraints_stay_inside():
+    from mirrorfit.cloth.xpbd import MAX_PARTS, partition_tables
+
+    mesh, _ = sheet(12)
+    tables = partition_tables(mesh, 2)
+    order, starts = tables["vertices"]
+    assert sorted(order) == list(range(mesh.n_vertices))
+    part = np.empty(mesh.n_vertices, int)
+    for q in range(MAX_PARTS):
+        part[order[starts[q] : starts[q + 1]]] = q
+    assert abs(np.sum(part == 0) - np.sum(part == 1)) <= 1  # halves
+    for name, pairs in (("stretch", mesh.stretch), ("bend", mesh.bend), ("limit", mesh.limit)):
+        order, starts = tables[name]
+        assert sorted(order) == list(range(len(pairs)))  # each constraint once
+        for q in range(MAX_PARTS):
+            own = pairs[order[starts[q] : starts[q + 1]]]
+            assert np.all(part[own] == q)
+        boundary = pairs[order[starts[MAX_PARTS] : starts[MAX_PARTS + 1]]]
+        assert np.all(part[boundary[:, 0]] != part[boundary[:, 1]])
+        assert len(boundary) <= 0.2 * len(pairs)
+    assert tables["stretch"][1][MAX_PARTS + 1] > tables["stretch"][1][MAX_PARTS]  # a boundary
+    one = partition_tables(mesh, 1)["stretch"]
+    assert np.array_equal(one[0], np.arange(len(mesh.stretch)))  # one part: the old order
 
 
 def curtain_and_finger():

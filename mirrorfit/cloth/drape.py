@@ -45,6 +45,7 @@ class DrapeTiming:
     # The process's CPU time over those frames: on a loaded machine wall time counts the waits
     # for a core too, CPU time (nearly) only the work.
     simulate_cpu_s: float = 0.0
+    two_thread_frames: int = 0  # frames the solver stepped on two CPU threads (xpbd._run_frame)
 
     @property
     def frames_per_second(self) -> float:
@@ -171,6 +172,7 @@ def drape(
         vertices=garment.mesh.n_vertices,
         render_vertices=garment.mesh.render.n_vertices,
         simulate_cpu_s=simulate_cpu_s,
+        two_thread_frames=solver.frames_two_threads,
     )
     return Drape(
         garment=garment,

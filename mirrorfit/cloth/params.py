@@ -51,6 +51,9 @@ class SolverParams:
     # Vertices deeper than this in the body mesh are left to the (soft) capsules: squeezed
     # where two limbs press together, whose skinned meshes overlap.
     body_depth: float = 0.02
+    # On a CPU the garment is stepped in this many parts (1 or 2), each on its own thread
+    # (the boundary between them after both): 1 is the single-threaded order of every sweep.
+    cpu_parts: int = 2
     iterations: int = 1  # constraint sweeps per substep (small steps favour 1)
     collision_passes: int = 2  # push-out passes (overlapping capsules need more than one)
 
@@ -80,8 +83,10 @@ class SolverParams:
             )
         if self.max_speed <= 0:
             raise ConfigError(f"solver.max_speed must be positive, got {self.max_speed}")
-        if not 0 <= self.strain_limit < 1 or self.strain_limit_passes < 0:
-            raise ConfigError("solver.strain_limit must be in 0..1 and its passes not negative")
+        if not 0 <= self.strain_limit < 1 or not 0 <= self.strain_limit_passes <= 63:
+            raise ConfigError("solver.strain_limit must be in 0..1 and its passes in 0..63")
+        if self.cpu_parts not in (1, 2):
+            raise ConfigError(f"solver.cpu_parts must be 1 or 2, got {self.cpu_parts}")
         if not 0 <= self.compression_limit < 1:
             raise ConfigError(
                 f"solver.compression_limit must be in 0..1, got {self.compression_limit}"

@@ -17,6 +17,7 @@ coloured sweeps run colour by colour in parallel.
 """
 
 import math
+import time
 import weakref
 
 import numpy as np
@@ -33,6 +34,17 @@ _MAX_COORD = 1e4  # metres: beyond this a vertex is treated like a NaN
 _MAX_BODY_PUSH = 0.002  # m a substep the body mesh moves a vertex at most
 _CHART_ITERATIONS = 2  # fixed-point steps of the inverse skinning that finds a vertex's weights
 _CHARTS = 2  # body points a cloth vertex collides with: its own part's and a limb's near it
+
+
+MAX_PARTS = 2  # threads the CPU frame kernel splits the garment between
+_LISTS = ("vertices", "stretch", "limit", "bend", "attach", "tether")
+_PART_STRIDE = 512  # Taichi's CPU loops of at most this many items run on one thread
+_TALLY = 128  # counts a substep's parts add up (strain-limit and guard passes, recollisions)
+_LINE = 32  # i32 a field keeps between two hot ints (see _Engine.sync)
+_COUNT, _STALLED, _LIMIT_AT = _LINE, 2 * _LINE, 2 * _LINE + 1  # (places in it)
+# A worker that spins this often at one barrier (milliseconds, where a part's step takes some
+# tens of microseconds) gives up: its partner is not running (a busy machine).
+SPIN_LIMIT = 1 << 18
 
 
 def _is_cpu() -> bool:
@@ -56,7 +68,8 @@ def _finite3(p):
     _VERTICES, _CAPSULES, _ATTACH, _TETHER, _STRETCH, _LIMIT, _BEND, _CONTACT, _INFLUENCES,
     _DAMPING_JOINT, _LIMB_CHART, _GRID,
 ) = range(12)  # fmt: skip
-_N_SIZES = _GRID + 3  # the grid's three extents
+_PARTS = _GRID + 3  # (after the grid's three extents) parts of the frame kernel's tables
+_N_SIZES = _PARTS + 1
 _BODY_DEPTH, _CONTACT_KEEP, _SPACING, _INV_SPACING, _ORIGIN = range(5)
 _N_REALS = _ORIGIN + 3
 # Least capacities: every shipped garment and body fits one engine, so that a process (and
@@ -196,6 +209,21 @@ class _Engine:
         # pose[s, j]: joint j at substep boundary s of the current frame, [R | p] as 3x4.
         self.pose = ti.Matrix.field(3, 4, ti.f32, (cap["rows"], cap["joints"]))
         self.guard_events = ti.field(ti.i32, ())
+        # The frame kernel's parts (see _frame): per list (_LISTS) the order its entries are
+        # visited in and, per row, where part 0's, part 1's and the boundary's entries start
+        # (and where they end); the spin barrier's count and stall flag; per substep the
+        # counts (of edges outside the limit, vertices recollided) the parts add up; the
+        # state at the frame's start (redone on one thread after a stall).
+        self.vert_ord, self.stretch_ord = scalar(v, ti.i32), scalar(e, ti.i32)
+        self.limit_ord, self.bend_ord = scalar(cap["limit"], ti.i32), scalar(cap["bend"], ti.i32)
+        self.att_ord, self.teth_ord = scalar(a, ti.i32), scalar(t, ti.i32)
+        self.ranges = ti.field(ti.i32, (len(_LISTS), MAX_PARTS + 2))
+        # (The barrier's two ints each on a cache line of its own: a worker spinning on one
+        # would otherwise take the line from the other at every spin.)
+        self.sync = ti.field(ti.i32, 3 * _LINE)
+        self.tally = ti.field(ti.i32, cap["rows"] * _TALLY)
+        self.x_start, self.v_start = vec(v), vec(v)
+        self.guard_start = ti.field(ti.i32, ())
         # The skinned-mesh collider (mirrorfit.cloth.body_field); stubs without it.
         n_infl = cap["influences"] if has_body else 1
         shape = cap["grid"] if has_body else 8
@@ -264,17 +292,19 @@ class _Engine:
 
     @ti.kernel
     def _predict(self, s: ti.i32, h: ti.f32, gx: ti.f32, gy: ti.f32, gz: ti.f32, decay: ti.f32):
-        self._predict_f(s, h, gx, gy, gz, decay)
+        self._predict_f(0, self.size[_VERTICES], s, h, gx, gy, gz, decay)
 
     @ti.func
-    def _predict_f(self, s, h, gx, gy, gz, decay):
+    def _predict_f(self, lo, hi, s, h, gx, gy, gz, decay):
+        # (Loops over lo..hi of an order field: the vertices or constraints of one part.)
         g = ti.Vector([gx, gy, gz])
         carried = ti.Vector([0.0, 0.0, 0.0])
         dj = self.size[_DAMPING_JOINT]
         if dj >= 0:
             m0, m1 = self.pose[s - 1, dj], self.pose[s, dj]
             carried = ti.Vector([m1[0, 3] - m0[0, 3], m1[1, 3] - m0[1, 3], m1[2, 3] - m0[2, 3]]) / h
-        for i in range(self.size[_VERTICES]):
+        for o in range(lo, hi):
+            i = self.vert_ord[o]
             self.x_prev[i] = self.x[i]
             if self.inv_mass[i] > 0.0:
                 self.v[i] = carried + (self.v[i] - carried) * decay + g * h
@@ -286,6 +316,7 @@ class _Engine:
         pairs: ti.template(),
         rest: ti.template(),
         lam: ti.template(),
+        order: ti.template(),
         lo: ti.i32,
         hi: ti.i32,
         alpha: ti.f32,
@@ -294,7 +325,9 @@ class _Engine:
         unilateral: ti.template(),
         relax: ti.f32,
     ):
-        self._solve_distance_f(pairs, rest, lam, lo, hi, alpha, first, weights, unilateral, relax)
+        self._solve_distance_f(
+            pairs, rest, lam, order, lo, hi, alpha, first, weights, unilateral, relax
+        )
 
     @ti.func
     def _solve_distance_f(
@@ -302,6 +335,7 @@ class _Engine:
         pairs: ti.template(),
         rest: ti.template(),
         lam: ti.template(),
+        order: ti.template(),
         lo,
         hi,
         alpha,
@@ -312,7 +346,8 @@ class _Engine:
         count: ti.template() = False,
     ):
         applied = 0  # constraints projected (counted on one thread only)
-        for c in range(lo, hi):
+        for o in range(lo, hi):
+            c = order[o]
             i, j = pairs[c][0], pairs[c][1]
             wi, wj = weights[i], weights[j]
             w = wi + wj
@@ -331,11 +366,12 @@ class _Engine:
 
     @ti.kernel
     def _solve_attachments(self, alpha: ti.f32, first: ti.i32):
-        self._solve_attachments_f(alpha, first)
+        self._solve_attachments_f(0, self.size[_ATTACH], alpha, first)
 
     @ti.func
-    def _solve_attachments_f(self, alpha, first):
-        for a in range(self.size[_ATTACH]):
+    def _solve_attachments_f(self, lo, hi, alpha, first):
+        for o in range(lo, hi):
+            a = self.att_ord[o]
             i = self.att_vertex[a]
             w = self.inv_mass[i]
             if w == 0.0:
@@ -351,11 +387,12 @@ class _Engine:
 
     @ti.kernel
     def _solve_tethers(self):
-        self._solve_tethers_f()
+        self._solve_tethers_f(0, self.size[_TETHER])
 
     @ti.func
-    def _solve_tethers_f(self):
-        for t in range(self.size[_TETHER]):
+    def _solve_tethers_f(self, lo, hi):
+        for o in range(lo, hi):
+            t = self.teth_ord[o]
             i = self.teth_vertex[t]
             anchor = self.x[self.teth_anchor[t]]
             d = self.x[i] - anchor
@@ -366,6 +403,9 @@ class _Engine:
     @ti.kernel
     def _frame(
         self,
+        threads: ti.i32,
+        zero: ti.i32,
+        spin_limit: ti.i32,
         substeps: ti.i32,
         h: ti.f32,
         gx: ti.f32,
@@ -391,71 +431,189 @@ class _Engine:
         body_margin: ti.f32,
         body_recollide_margin: ti.f32,
     ):
-        # The same steps in the same order as the per-step kernels, on one thread: the loops
-        # are too small to gain from threads, and one launch a frame saves ~14 a substep.
+        # Every substep of a frame in one launch (launching some 14 kernels a substep cost
+        # more than the physics), the same steps in the same order as the per-step kernels.
+        # The garment is split in parts (the `ranges` of the order fields): `threads` workers
+        # each take their share of the parts and step them, meeting at a spin barrier before
+        # each step that reads another part's vertices; the constraints that join two parts
+        # (the boundary) are worker 0's, after both parts' own. One worker taking every part
+        # does the same arithmetic in the same order (zero: 0, so that no atomic read below
+        # folds away).
+        self.sync[_COUNT] = 0
+        self.sync[_STALLED] = 0
+        self.sync[_LIMIT_AT] = spin_limit
+        self.guard_start[None] = self.guard_events[None]
         ti.loop_config(serialize=True)
+        for t in range((substeps + 1) * _TALLY):
+            self.tally[t] = 0
+        ti.loop_config(serialize=True)
+        for i in range(self.size[_VERTICES]):
+            self.x_start[i], self.v_start[i] = self.x[i], self.v[i]
+        # Loops of up to _PART_STRIDE items run on one thread: one worker per stride.
+        for w in range(threads * _PART_STRIDE):
+            if w % _PART_STRIDE == 0:
+                worker = w // _PART_STRIDE
+                n_parts = self.size[_PARTS]
+                self._frame_parts_f(
+                    worker * n_parts // threads, (worker + 1) * n_parts // threads, threads, zero,
+                    substeps, h, gx, gy, gz, decay, stretch_alpha, bend_alpha, attach_alpha,
+                    iterations, margin, friction, passes, pinch_depth, limit_on, limit_passes,
+                    limit_relax, contact_weight, recollide, recollide_margin, guard_on, max_speed,
+                    body_margin, body_recollide_margin,
+                )  # fmt: skip
+
+    @ti.func
+    def _barrier(self, k, threads, zero):
+        # The k-th meeting of the workers: every write before it is seen by all after it
+        # (sequentially consistent atomics). Waited too long (a worker not running: fewer
+        # threads than parts' workers), it gives up and marks the frame stalled; every later
+        # barrier then passes, and the caller redoes the frame on one thread.
+        k += 1
+        ti.atomic_add(self.sync[_COUNT], 1)
+        spins = 0
+        while ti.atomic_add(self.sync[_COUNT], zero) < threads * k:
+            spins += 1
+            if spins % 4096 == 0 and ti.atomic_or(self.sync[_STALLED], zero) != 0:
+                break
+            if spins > self.sync[_LIMIT_AT]:
+                ti.atomic_or(self.sync[_STALLED], 1)
+                break
+        return k
+
+    @ti.func
+    def _tally(self, slot, zero):
+        return ti.atomic_add(self.tally[slot], zero)
+
+    @ti.func
+    def _constraints_f(self, c0, c1, first, stretch_alpha, bend_alpha, attach_alpha):
+        # The constraints of columns c0..c1-1 of `ranges` (parts' own, or MAX_PARTS: the
+        # boundary's): stretch, unilateral limits, bending, attachments, tethers.
+        for col in range(c0, c1):
+            self._solve_distance_f(
+                self.stretch_pair, self.stretch_rest, self.stretch_lambda, self.stretch_ord,
+                self.ranges[1, col], self.ranges[1, col + 1], stretch_alpha, first,
+                self.inv_mass, False, 1.0,
+            )  # fmt: skip
+            self._solve_distance_f(
+                self.limit_pair, self.limit_length, self.limit_lambda, self.limit_ord,
+                self.ranges[2, col], self.ranges[2, col + 1], 0.0, first, self.inv_mass,
+                True, 1.0,
+            )  # fmt: skip
+            self._solve_distance_f(
+                self.bend_pair, self.bend_rest, self.bend_lambda, self.bend_ord,
+                self.ranges[3, col], self.ranges[3, col + 1], bend_alpha, first,
+                self.inv_mass, False, 1.0,
+            )  # fmt: skip
+            self._solve_attachments_f(
+                self.ranges[4, col], self.ranges[4, col + 1], attach_alpha, first
+            )
+            self._solve_tethers_f(self.ranges[5, col], self.ranges[5, col + 1])
+
+    @ti.func
+    def _clamp_parts_f(
+        self, qa, qb, k, slot, threads, zero, shortest: ti.template(), longest: ti.template(),
+        weights: ti.template(), relax,
+    ):  # fmt: skip
+        # One strain-limit sweep: the parts' own edges, then (worker 0) the boundary's. Returns
+        # the barrier count and how many edges were outside the limit (all parts).
+        outside = 0
+        for q in range(qa, qb):
+            outside += self._clamp_edges_f(
+                self.ranges[1, q], self.ranges[1, q + 1], shortest, longest, weights, relax
+            )
+        ti.atomic_add(self.tally[slot], outside)
+        k = self._barrier(k, threads, zero)
+        if qa == 0:
+            outside = self._clamp_edges_f(
+                self.ranges[1, MAX_PARTS], self.ranges[1, MAX_PARTS + 1], shortest, longest,
+                weights, relax,
+            )  # fmt: skip
+            ti.atomic_add(self.tally[slot], outside)
+        k = self._barrier(k, threads, zero)
+        return k, self._tally(slot, zero)
+
+    @ti.func
+    def _limit_parts_f(
+        self, qa, qb, k, use, s, threads, zero, shortest: ti.template(), longest: ti.template(),
+        weights: ti.template(), relax, passes,
+    ):  # fmt: skip
+        # Up to `passes` sweeps bringing edges back within shortest..longest; within: 1 if one
+        # found none outside (it changed nothing, nor would the passes after it).
+        within = 0
+        for _ in range(passes):
+            k, outside = self._clamp_parts_f(
+                qa, qb, k, s * _TALLY + use, threads, zero, shortest, longest, weights, relax
+            )
+            use += 1
+            if outside == 0:
+                within = 1
+                break
+        return k, use, within
+
+    @ti.func
+    def _frame_parts_f(
+        self, qa, qb, threads, zero, substeps, h, gx, gy, gz, decay, stretch_alpha, bend_alpha,
+        attach_alpha, iterations, margin, friction, passes, pinch_depth, limit_on, limit_passes,
+        limit_relax, contact_weight, recollide, recollide_margin, guard_on, max_speed,
+        body_margin, body_recollide_margin,
+    ):  # fmt: skip
+        # One worker's frame: parts qa..qb-1 (their vertices: v0..v1 of vert_ord).
+        v0, v1 = self.ranges[0, qa], self.ranges[0, qb]
+        k = 0  # barriers passed
         for s in range(1, substeps + 1):
-            self._place_colliders_f(s)
+            use = 0  # tally slots used this substep
+            if qa == 0:
+                self._place_colliders_f(s)
             if ti.static(self.has_body):
-                self._place_body_f(s, substeps)
-            self._predict_f(s, h, gx, gy, gz, decay)
+                if qb == self.size[_PARTS]:
+                    self._place_influences_f(s, substeps)
+            k = self._barrier(k, threads, zero)
+            if ti.static(self.has_body):
+                self._place_body_f(v0, v1, s, substeps)
+            self._predict_f(v0, v1, s, h, gx, gy, gz, decay)
             for it in range(iterations):
                 first = 0
                 if it == 0:
                     first = 1
-                self._solve_distance_f(
-                    self.stretch_pair, self.stretch_rest, self.stretch_lambda,
-                    0, self.size[_STRETCH], stretch_alpha, first, self.inv_mass, False, 1.0,
-                )  # fmt: skip
-                self._solve_distance_f(
-                    self.limit_pair, self.limit_length, self.limit_lambda,
-                    0, self.size[_LIMIT], 0.0, first, self.inv_mass, True, 1.0,
-                )  # fmt: skip
-                self._solve_distance_f(
-                    self.bend_pair, self.bend_rest, self.bend_lambda,
-                    0, self.size[_BEND], bend_alpha, first, self.inv_mass, False, 1.0,
-                )  # fmt: skip
-                self._solve_attachments_f(attach_alpha, first)
-                self._solve_tethers_f()
-            self._collide_f(margin, friction, passes, pinch_depth, contact_weight, True)
+                self._constraints_f(qa, qb, first, stretch_alpha, bend_alpha, attach_alpha)
+                k = self._barrier(k, threads, zero)
+                if qa == 0:
+                    self._constraints_f(
+                        MAX_PARTS, MAX_PARTS + 1, first, stretch_alpha, bend_alpha, attach_alpha
+                    )
+                k = self._barrier(k, threads, zero)
+            self._collide_f(v0, v1, margin, friction, passes, pinch_depth, contact_weight, True)
             if ti.static(self.has_body):
-                self._body_collide_f(body_margin, friction, False)
+                self._body_collide_f(v0, v1, body_margin, friction, False)
             if limit_on:
-                within = self._limit_edges_f(
-                    self.stretch_min, self.stretch_max, self.limit_w, limit_relax, limit_passes
-                )
+                within = 0
+                k, use, within = self._limit_parts_f(
+                    qa, qb, k, use, s, threads, zero, self.stretch_min, self.stretch_max,
+                    self.limit_w, limit_relax, limit_passes,
+                )  # fmt: skip
                 recollided = 1
                 if recollide:
-                    recollided = self._collide_f(
-                        recollide_margin, 0.0, passes, pinch_depth, 1.0, False, True
+                    moved = self._collide_f(
+                        v0, v1, recollide_margin, 0.0, passes, pinch_depth, 1.0, False, True
                     )
                     if ti.static(self.has_body):
-                        recollided += self._body_collide_f(body_recollide_margin, 0.0, True)
+                        moved += self._body_collide_f(v0, v1, body_recollide_margin, 0.0, True)
+                    slot = s * _TALLY + use
+                    use += 1
+                    ti.atomic_add(self.tally[slot], moved)
+                    k = self._barrier(k, threads, zero)
+                    recollided = self._tally(slot, zero)
                 # Every edge within the limit and none moved since: none beyond the guard.
                 if guard_on and (within == 0 or recollided > 0):  # nor tear an edge doing so
-                    self._limit_edges_f(
-                        self.stretch_guard_min, self.stretch_guard, self.inv_mass, 1.0, limit_passes
-                    )
-            self._finish_f(h, max_speed)
-
-    @ti.func
-    def _limit_edges_f(
-        self, min_length: ti.template(), max_length: ti.template(), weights: ti.template(), relax,
-        passes,
-    ):  # fmt: skip
-        # Up to `passes` sweeps bringing edges back within min_length..max_length; 1 if one
-        # found none outside.
-        within = 0
-        for _ in range(passes):
-            # A pass that finds every edge within the limit changes nothing, nor would the
-            # passes after it: stop there.
-            outside = self._clamp_edges_f(
-                0, self.size[_STRETCH], min_length, max_length, weights, relax
-            )
-            if outside == 0:
-                within = 1
-                break
-        return within
+                    k, use, within = self._limit_parts_f(
+                        qa, qb, k, use, s, threads, zero, self.stretch_guard_min,
+                        self.stretch_guard, self.inv_mass, 1.0, limit_passes,
+                    )  # fmt: skip
+            self._finish_f(v0, v1, h, max_speed)
+            # The next substep moves the colliders: none may still be read (a barrier came
+            # after the last collisions when the limit sweeps or the recollision ran).
+            if not (limit_on and (limit_passes > 0 or recollide)):
+                k = self._barrier(k, threads, zero)
 
     @ti.kernel
     def _clamp_edges(
@@ -471,7 +629,8 @@ class _Engine:
         # Edges longer than `longest` or shorter than `shortest` projected onto that length
         # (a strain limit both ways: cloth that may not shorten folds instead of crumpling).
         outside = 0
-        for c in range(lo, hi):
+        for o in range(lo, hi):
+            c = self.stretch_ord[o]
             i, j = self.stretch_pair[c][0], self.stretch_pair[c][1]
             wi, wj = weights[i], weights[j]
             w = wi + wj
@@ -655,11 +814,15 @@ class _Engine:
         contact_weight: ti.f32,
         mark: ti.template(),
     ):
-        self._collide_f(margin, friction, passes, pinch_depth, contact_weight, mark)
+        self._collide_f(
+            0, self.size[_VERTICES], margin, friction, passes, pinch_depth, contact_weight, mark
+        )
 
     @ti.func
     def _collide_f(
         self,
+        lo,
+        hi,
         margin,
         friction,
         passes,
@@ -669,7 +832,8 @@ class _Engine:
         count: ti.template() = False,
     ):
         touched = 0  # vertices found inside a capsule (counted on one thread only)
-        for i in range(self.size[_VERTICES]):
+        for o in range(lo, hi):
+            i = self.vert_ord[o]
             if self.inv_mass[i] > 0.0:
                 p = self.x[i]
                 pushed = 0.0
@@ -953,14 +1117,19 @@ class _Engine:
 
     @ti.kernel
     def _place_body(self, s: ti.i32, steps: ti.i32):
-        self._place_body_f(s, steps)
+        self._place_influences_f(s, steps)
+        self._place_body_f(0, self.size[_VERTICES], s, steps)
 
     @ti.func
-    def _place_body_f(self, s, steps):
+    def _place_influences_f(self, s, steps):
         for i in range(self.size[_INFLUENCES]):
             self.infl_prev[i] = self._infl_at(i, s - 1, steps)
             self.infl_now[i] = self._infl_at(i, s, steps)
-        for v in range(self.size[_VERTICES]):
+
+    @ti.func
+    def _place_body_f(self, lo, hi, s, steps):
+        for o in range(lo, hi):
+            v = self.vert_ord[o]
             for c in ti.static(range(_CHARTS)):
                 if self.ch_on[c, v]:
                     ids, ws = self.ch_j[c, v], self.ch_w[c, v]
@@ -975,10 +1144,10 @@ class _Engine:
 
     @ti.kernel
     def _body_collide(self, margin: ti.f32, friction: ti.f32, again: ti.template()):
-        self._body_collide_f(margin, friction, again)
+        self._body_collide_f(0, self.size[_VERTICES], margin, friction, again)
 
     @ti.func
-    def _body_collide_f(self, margin, friction, again: ti.template()):
+    def _body_collide_f(self, lo, hi, margin, friction, again: ti.template()):
         # Out of the skinned body mesh to `margin` from it, along its (mapped) gradient, with
         # Coulomb friction against the body point's own motion. Returns the vertices moved.
         # The first pass of a substep notes each vertex's clearance and place; the pass `again`
@@ -986,7 +1155,8 @@ class _Engine:
         # since (the bind-space field changes by at most its bound times the distance moved).
         # (A vertex with a second chart is checked again always.)
         moved_count = 0
-        for v in range(self.size[_VERTICES]):
+        for o in range(lo, hi):
+            v = self.vert_ord[o]
             if self.inv_mass[v] > 0.0:
                 if self.ch_on[0, v]:
                     p = self.x[v]
@@ -1042,11 +1212,12 @@ class _Engine:
 
     @ti.kernel
     def _finish(self, h: ti.f32, max_speed: ti.f32):
-        self._finish_f(h, max_speed)
+        self._finish_f(0, self.size[_VERTICES], h, max_speed)
 
     @ti.func
-    def _finish_f(self, h, max_speed):
-        for i in range(self.size[_VERTICES]):
+    def _finish_f(self, lo, hi, h, max_speed):
+        for o in range(lo, hi):
+            i = self.vert_ord[o]
             p = self.x[i]
             if not _finite3(p):
                 # Undo the substep; the rest shape stands in if the start was bad already.
@@ -1059,6 +1230,53 @@ class _Engine:
                 if speed > max_speed:
                     vel = vel * (max_speed / speed)
                 self.v[i] = vel
+
+
+_BACKOFF_MAX = 64  # frames
+
+
+def _ema(average: float | None, value: float, weight: float = 0.2) -> float:
+    return value if average is None else (1 - weight) * average + weight * value
+
+
+def partition_tables(mesh: GarmentMesh, parts: int) -> dict:
+    """Per list of _LISTS the order its entries are visited in and where each part starts.
+
+    parts 2: the garment's vertices halved at the median of the lateral axis (x or z of the
+    rest shape, whichever cuts fewer edges); a constraint is a part's own when every vertex it
+    reads lies in that part, else the boundary's. Each list keeps its (colour) order within a
+    part and within the boundary. parts 1: every list in its own order, all part 0's.
+    """
+    n = mesh.n_vertices
+    labels = np.zeros(n, np.int64)
+    stretch = np.asarray(mesh.stretch).reshape(-1, 2)
+    if parts == 2:
+        cuts = []
+        for axis in (0, 2):
+            side = (mesh.rest[:, axis] > np.median(mesh.rest[:, axis])).astype(np.int64)
+            cuts.append((int(np.sum(side[stretch[:, 0]] != side[stretch[:, 1]])), axis, side))
+        labels = min(cuts, key=lambda c: c[:2])[2]
+    elif parts != 1:
+        raise ValueError(f"parts must be 1 or {MAX_PARTS}, got {parts}")
+
+    def table(owners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # owners (N, k): the vertices each entry reads; part q's own, then the boundary.
+        lab = labels[owners] if owners.size else np.zeros((0, 1), np.int64)
+        groups = [np.flatnonzero(np.all(lab == q, axis=1)) for q in range(MAX_PARTS)]
+        groups.append(np.flatnonzero(~np.all(lab == lab[:, :1], axis=1)))
+        starts = np.cumsum([0] + [len(g) for g in groups])
+        return np.concatenate(groups), starts
+
+    vert = np.argsort(labels, kind="stable")
+    vert_starts = np.concatenate([[0], np.cumsum(np.bincount(labels, minlength=MAX_PARTS))])
+    return {
+        "vertices": (vert, np.append(vert_starts, n)),
+        "stretch": table(stretch),
+        "limit": table(np.asarray(mesh.limit).reshape(-1, 2)),
+        "bend": table(np.asarray(mesh.bend).reshape(-1, 2)),
+        "attach": table(np.asarray(mesh.attach_vertex).reshape(-1, 1)),
+        "tether": table(np.stack([mesh.tether_vertex, mesh.tether_anchor], 1).reshape(-1, 2)),
+    }
 
 
 class XPBDSolver:
@@ -1081,6 +1299,7 @@ class XPBDSolver:
         serial: bool | None = None,
         damping_joint: int | None = None,
         body_field: BodyField | None = None,
+        adaptive_threads: bool = True,
     ):
         params.validate()
         self.params = params
@@ -1132,6 +1351,16 @@ class XPBDSolver:
         ] + [len(order)]
         sizes[_DAMPING_JOINT] = -1 if damping_joint is None else int(damping_joint)
         sizes[_LIMB_CHART] = int(params.body_limb_chart)
+        # The CPU frame kernel's parts (results depend on them, not on the threads running them).
+        self.parts = params.cpu_parts if self.serial else 1
+        sizes[_PARTS] = self.parts
+        cfg_threads = ti.lang.impl.current_cfg().cpu_max_num_threads
+        self.threads = self.parts if cfg_threads >= self.parts else 1  # (1: the parts in turn)
+        self.adaptive_threads = adaptive_threads  # (False: always self.threads; for tests)
+        self.stalls = 0  # frames redone on one thread: the workers did not run at once
+        self.frames_two_threads = 0
+        self._one_thread_left, self._backoff, self._frames = 0, 1, 0
+        self._one_thread_s: float | None = None  # wall time of a frame on one thread (average)
         reals = np.zeros(_N_REALS, np.float32)
         reals[_BODY_DEPTH] = params.body_depth
         reals[_CONTACT_KEEP] = 1.0 - float(capsules.contact_yield)
@@ -1175,6 +1404,14 @@ class XPBDSolver:
         _put(e.con_other, other[order], np.int32)
         _put(e.con_member, member[order], np.int32)
         _put(e.con_first, first[order], np.int32)
+        tables = partition_tables(mesh, self.parts)
+        for name, order_field in zip(
+            _LISTS,
+            (e.vert_ord, e.stretch_ord, e.limit_ord, e.bend_ord, e.att_ord, e.teth_ord),
+            strict=True,
+        ):
+            _put(order_field, tables[name][0], np.int32)
+        _put(e.ranges, np.array([tables[name][1] for name in _LISTS]), np.int32)
         e.guard_events[None] = 0
         e.ch_top.fill(-1)
         self._field = field
@@ -1253,7 +1490,7 @@ class XPBDSolver:
         gx, gy, gz = (float(g) for g in p.gravity)
         if self.serial:
             limit_on = p.strain_limit > 0
-            e._frame(
+            args = (
                 substeps, h, gx, gy, gz, decay, stretch_alpha, bend_alpha, attach_alpha,
                 p.iterations, p.margin, p.friction, p.collision_passes, p.pinch_depth,
                 int(limit_on), p.strain_limit_passes, p.strain_limit_relaxation,
@@ -1261,6 +1498,7 @@ class XPBDSolver:
                 p.recollide_margin, int(limit_on and p.recollide and p.strain_guard > 0),
                 p.max_speed, p.body_margin, p.body_margin - p.body_tolerance,
             )  # fmt: skip
+            self._run_frame(args)
             return self.positions()
         for s in range(1, substeps + 1):
             e._place_colliders(s)
@@ -1306,6 +1544,47 @@ class XPBDSolver:
             e._finish(h, p.max_speed)
         return self.positions()
 
+    def _run_frame(self, args: tuple) -> None:
+        """One frame of the frame kernel, on two threads when they pay.
+
+        The parts give the same result on one thread as on two (the same arithmetic in the same
+        order), so the thread count is a matter of speed only. Two threads meet at 4 + 2 x
+        (strain-limit and guard sweeps) barriers a substep: on a busy machine one waits there
+        for the other to be scheduled. A frame
+        where a worker waited in vain (it gave up, the frame is redone on one thread) or that
+        took longer than one thread takes sends the next frames to one thread, for twice as
+        many frames each time in a row (at most _BACKOFF_MAX), before two are tried again.
+        """
+        e = self._engine
+        self._frames += 1
+        one = self.adaptive_threads and (self._one_thread_left > 0 or self._frames <= 2)
+        if self.threads == 1 or one:
+            # (The first two frames on one thread: Taichi compiles in the first; the second
+            # gives the time to beat.)
+            self._one_thread_left -= 1
+            t = time.perf_counter()
+            e._frame(1, 0, SPIN_LIMIT, *args)
+            if self._frames > 1:
+                self._one_thread_s = _ema(self._one_thread_s, time.perf_counter() - t)
+            return
+        t = time.perf_counter()
+        e._frame(self.threads, 0, SPIN_LIMIT, *args)
+        took = time.perf_counter() - t
+        stalled = bool(e.sync[_STALLED])
+        if stalled:  # the state of the frame's start, and again on one thread
+            self.stalls += 1
+            e.x.copy_from(e.x_start)
+            e.v.copy_from(e.v_start)
+            e.guard_events[None] = e.guard_start[None]
+            e._frame(1, 0, SPIN_LIMIT, *args)
+        slow = self._one_thread_s is not None and took > 1.1 * self._one_thread_s
+        if self.adaptive_threads and (stalled or slow):
+            self._one_thread_left = self._backoff
+            self._backoff = min(2 * self._backoff, _BACKOFF_MAX)
+        else:
+            self._backoff = 1
+        self.frames_two_threads += int(not stalled)
+
     def _sweep(
         self,
         pairs,
@@ -1319,8 +1598,13 @@ class XPBDSolver:
         relax: float = 1.0,
     ) -> None:
         e = self._engine
+        order = {id(e.stretch_pair): e.stretch_ord, id(e.limit_pair): e.limit_ord}.get(
+            id(pairs), e.bend_ord
+        )
         for lo, hi in zip(colours[:-1], colours[1:], strict=False):
-            e._solve_distance(pairs, rest, lam, lo, hi, alpha, first, weights, unilateral, relax)
+            e._solve_distance(
+                pairs, rest, lam, order, lo, hi, alpha, first, weights, unilateral, relax
+            )
 
     def _clamp_sweep(self, shortest, longest, weights, relax: float) -> None:
         e = self._engine
