@@ -200,9 +200,11 @@ def test_kernels_match_the_numpy_reference(pin, pinch, relative, overrides):
     mesh, capsules = sheet(pin=pin)
     if pinch:
         capsules = pressed_capsules() if pinch == "soft" else pinching_capsules()
+    # (The reference sweeps every constraint in one order: the kernels' one-part order.)
     params = SolverParams(
-        iterations=2, bend_compliance=1e-3, attach_compliance=1e-5, damping=4.0, **overrides
-    )
+        iterations=2, bend_compliance=1e-3, attach_compliance=1e-5, damping=4.0, cpu_parts=1,
+        **overrides,
+    )  # fmt: skip
     joint = 0 if relative else None
     sim = solver(mesh, capsules, params, damping_joint=joint)
     ref = ReferenceSolver(mesh, capsules, params, damping_joint=joint)
@@ -329,7 +331,7 @@ def test_a_finger_swept_through_the_hem_does_not_tear_it():
 
 def test_the_guard_in_the_kernels_matches_the_numpy_reference():
     mesh, finger = curtain_and_finger()
-    params = preset("dress").solver
+    params = dataclasses.replace(preset("dress").solver, cpu_parts=1)  # (the reference's order)
     sim = solver(mesh, finger, params)
     ref = ReferenceSolver(mesh, finger, params)
     unguarded = ReferenceSolver(

@@ -8,10 +8,14 @@ weights of its body point, found once a frame), a strain limit both ways (stretc
 compression), a second (tolerant) pass of both collisions and a strain guard after it, then
 velocities with a clamp and a NaN guard. No
 kernel adds floats atomically, so a run is the same bit for bit every time. On a CPU one kernel
-(`_frame`) runs every substep of a frame on one thread, the same steps as @ti.func bodies in the
-same order: the loops are too small to gain from threads, and launching some 14 kernels a
-substep cost more than the physics (4x slower). Elsewhere each step is its own kernel and the
-coloured sweeps run colour by colour in parallel.
+(`_frame`) runs every substep of a frame, the same steps as @ti.func bodies in the same order:
+launching some 14 kernels a substep cost more than the physics (4x slower), and a task of
+Taichi's thread pool costs 10-25 us to dispatch. The garment is split in two halves
+(`cpu_parts`), each stepped by a worker thread of its own; the two meet at spin barriers, and
+the constraints joining the halves are worker 0's after both halves' own. One thread stepping
+both halves in turn computes the same bits, so the solver falls back to one thread per frame
+where two do not pay (a busy machine: XPBDSolver._run_frame). Elsewhere each step is its own
+kernel and the coloured sweeps run colour by colour in parallel.
 
 `ti.init` is the caller's business (mirrorfit.cloth.backend.init_taichi).
 """
@@ -1232,7 +1236,10 @@ class _Engine:
                 self.v[i] = vel
 
 
-_BACKOFF_MAX = 64  # frames
+_BACKOFF_MAX = 256  # frames
+# Frames to run on one thread before two are tried again, and the next such wait (all the
+# solvers of a process: see XPBDSolver._run_frame).
+_THREADS_WAIT = {"left": 0, "backoff": 1}
 
 
 def _ema(average: float | None, value: float, weight: float = 0.2) -> float:
@@ -1359,7 +1366,7 @@ class XPBDSolver:
         self.adaptive_threads = adaptive_threads  # (False: always self.threads; for tests)
         self.stalls = 0  # frames redone on one thread: the workers did not run at once
         self.frames_two_threads = 0
-        self._one_thread_left, self._backoff, self._frames = 0, 1, 0
+        self._frames = 0
         self._one_thread_s: float | None = None  # wall time of a frame on one thread (average)
         reals = np.zeros(_N_REALS, np.float32)
         reals[_BODY_DEPTH] = params.body_depth
@@ -1553,15 +1560,17 @@ class XPBDSolver:
         for the other to be scheduled. A frame
         where a worker waited in vain (it gave up, the frame is redone on one thread) or that
         took longer than one thread takes sends the next frames to one thread, for twice as
-        many frames each time in a row (at most _BACKOFF_MAX), before two are tried again.
+        many frames each time in a row (at most _BACKOFF_MAX), before two are tried again. The
+        count carries over to the process's next solver (the machine stays as busy).
         """
         e = self._engine
+        wait = _THREADS_WAIT
         self._frames += 1
-        one = self.adaptive_threads and (self._one_thread_left > 0 or self._frames <= 2)
+        one = self.threads > 1 and self.adaptive_threads and (wait["left"] > 0 or self._frames <= 2)
         if self.threads == 1 or one:
             # (The first two frames on one thread: Taichi compiles in the first; the second
             # gives the time to beat.)
-            self._one_thread_left -= 1
+            wait["left"] -= int(one and self._frames > 2)
             t = time.perf_counter()
             e._frame(1, 0, SPIN_LIMIT, *args)
             if self._frames > 1:
@@ -1579,10 +1588,10 @@ class XPBDSolver:
             e._frame(1, 0, SPIN_LIMIT, *args)
         slow = self._one_thread_s is not None and took > 1.1 * self._one_thread_s
         if self.adaptive_threads and (stalled or slow):
-            self._one_thread_left = self._backoff
-            self._backoff = min(2 * self._backoff, _BACKOFF_MAX)
+            wait["left"] = wait["backoff"]
+            wait["backoff"] = min(2 * wait["backoff"], _BACKOFF_MAX)
         else:
-            self._backoff = 1
+            wait["backoff"] = 1
         self.frames_two_threads += int(not stalled)
 
     def _sweep(
