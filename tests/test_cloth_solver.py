@@ -260,6 +260,27 @@ def test_two_threads_step_the_garment_as_one_thread_does_bit_for_bit(scene):
     assert np.array_equal(frames[0], frames[1])
 
 
+def test_a_frame_whose_threads_gave_up_on_each_other_is_redone_the_same(monkeypatch):
+    # A worker that waits too long at a barrier (its partner not scheduled) gives up; the
+    # frame, run on regardless, is thrown away and done again on one thread.
+    import taichi as ti
+
+    import mirrorfit.cloth.xpbd as xpbd
+
+    if ti.lang.impl.current_cfg().cpu_max_num_threads < 2:
+        pytest.skip("Taichi runs one CPU thread here")
+    mesh, capsules = sheet(12)
+    frames = []
+    for threads in (1, 2):
+        sim = solver(mesh, capsules, SolverParams(cpu_parts=2), adaptive_threads=False)
+        sim.threads = threads
+        if threads == 2:
+            monkeypatch.setattr(xpbd, "SPIN_LIMIT", 0)  # any wait at all gives up
+        frames.append(np.array(run(sim, 6)))
+    assert sim.stalls > 0
+    assert np.array_equal(frames[0], frames[1])
+
+
 def test_the_parts_split_the_garment_and_their_own_constraints_stay_inside():
     from mirrorfit.cloth.xpbd import MAX_PARTS, partition_tables
 
