@@ -84,7 +84,7 @@ def test_read_ahead_gives_the_same_frames_and_stops_when_closed(video):
     early = VideoFrames(video, read_ahead=1)
     next(iter(early))
     early.close()  # ffmpeg still has frames to give: its reading thread must end
-    assert not early._thread.is_alive()
+    assert not early._ahead._thread.is_alive()
 
 
 def test_read_ahead_reports_an_unreadable_video_at_first_use(tmp_path):

@@ -9,7 +9,6 @@ converter truncates: its values are higher by 0-2 levels (measured on a synth cl
 0.4 levels from ffmpeg's rgb24 frames (max 2).
 """
 
-import queue
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -20,9 +19,9 @@ import imageio_ffmpeg
 import numpy as np
 
 from mirrorfit.errors import InputError
+from mirrorfit.read_ahead import ReadAhead
 
 ROUNDING_OFFSET = 1  # levels subtracted after OpenCV's conversion (see the module doc)
-_END = object()  # the read-ahead queue's last item
 
 
 @dataclass
@@ -92,19 +91,26 @@ class VideoFrames:
         self.path = Path(path)
         self._want_yuv = yuv
         self._reader = None
-        self._header = threading.Event()
+        self._header = threading.Event()  # set once ffmpeg's header is read (or failed)
         self._error: BaseException | None = None
-        self._stop = threading.Event()
-        self._thread = None
+        self._ahead: ReadAhead | None = None
         if read_ahead > 0:
-            self._queue: queue.Queue = queue.Queue(maxsize=read_ahead)
-            self._thread = threading.Thread(target=self._read_ahead, daemon=True)
-            self._thread.name = "video-read-ahead"
-            self._thread.start()
-            self._frames = self._queued()
+            self._ahead = ReadAhead(self._opened_frames(), read_ahead).__enter__()
+            self._frames = iter(self._ahead)
         else:
             self._open()
             self._frames = self._decoded()
+
+    def _opened_frames(self) -> Iterator[np.ndarray | YuvFrame]:
+        """ffmpeg's start and its frames, all in the reading thread."""
+        try:
+            self._open()
+        except BaseException as exc:
+            self._error = exc
+            raise
+        finally:
+            self._header.set()
+        yield from self._decoded()
 
     def _open(self) -> None:
         yuv = self._want_yuv
@@ -158,48 +164,12 @@ class VideoFrames:
         finally:
             self._reader.close()
 
-    def _read_ahead(self) -> None:
-        """The reading thread: header, then frames into the queue, then `_END`."""
-        try:
-            self._open()
-            frames = self._decoded()
-            try:
-                for frame in frames:
-                    if not self._put(frame):
-                        return
-            finally:
-                frames.close()
-        except BaseException as exc:  # handed to the caller's thread
-            self._error = exc
-            self._header.set()
-        self._put(_END)
-
-    def _put(self, item) -> bool:
-        """Queue an item, giving up (False) once the caller has closed the video."""
-        while not self._stop.is_set():
-            try:
-                self._queue.put(item, timeout=0.1)
-                return True
-            except queue.Full:
-                continue
-        return False
-
-    def _queued(self) -> Iterator[np.ndarray | YuvFrame]:
-        while True:
-            item = self._queue.get()
-            if item is _END:
-                if self._error is not None:
-                    raise self._error
-                return
-            yield item
-
     def __iter__(self) -> Iterator[np.ndarray | YuvFrame]:
         return self._frames
 
     def close(self) -> None:
         self._frames.close()
-        if self._thread is not None:
-            self._stop.set()
-            self._thread.join()
+        if self._ahead is not None:
+            self._ahead.__exit__(None, None, None)  # ends the thread, which closes ffmpeg
         elif self._reader is not None:
             self._reader.close()  # also when no frame was read (the generator never ran)

@@ -28,7 +28,6 @@ import numpy as np
 from mirrorfit.composite.blend import over_i420
 from mirrorfit.composite.config import CompositeConfig
 from mirrorfit.composite.overlay import draw_markers, draw_mask_outline, draw_skeleton
-from mirrorfit.composite.streams import ReadAhead
 from mirrorfit.errors import InputError
 from mirrorfit.io.bvh import read_bvh
 from mirrorfit.io.camera import Camera, read_camera
@@ -37,6 +36,7 @@ from mirrorfit.io.features import FeatureSet, read_features
 from mirrorfit.io.masks import mask_indices, mask_name, read_mask
 from mirrorfit.io.video import VideoInfo, VideoWriter, probe_video, read_frames
 from mirrorfit.progress import Progress, no_progress
+from mirrorfit.read_ahead import ReadAhead
 from mirrorfit.skeleton.model import Motion
 
 CHUNK_FRAMES = 32  # poses skinned per batch: memory stays flat whatever the clip length

@@ -1,5 +1,6 @@
-"""Frames read ahead in a thread, so decoding overlaps rendering (ffmpeg decodes in its own
-process; the thread moves its output through the pipe while the main thread renders)."""
+"""Items read ahead in a thread: decoded video frames, so that ffmpeg's decoding (its own
+process; the thread moves its output through the pipe) overlaps the caller's work, rendering
+in `composite`, loading a model and computing features in `reconstruct`."""
 
 import queue
 import threading
