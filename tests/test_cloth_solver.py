@@ -217,6 +217,16 @@ def test_kernels_match_the_numpy_reference(pin, pinch, relative, overrides):
     assert np.abs(got - want).max() < 1e-4
 
 
+def _ten_frames(sim, scene: str) -> np.ndarray:
+    """Ten frames of a still pose, or of a finger swept through the cloth."""
+    out = []
+    for f in range(10):
+        pos, rot = finger_track(f, 4) if scene == "finger" else still_track(4)
+        sim.set_pose_track(pos, rot)
+        out.append(sim.simulate(DT, 4))
+    return np.array(out)
+
+
 @pytest.mark.parametrize("scene", ["sheet", "contact weight", "finger"])
 def test_colour_parallel_sweeps_equal_the_in_order_sweep_bit_for_bit(scene):
     # The finger scene is one where the strain guard acts (see below).
@@ -226,13 +236,7 @@ def test_colour_parallel_sweeps_equal_the_in_order_sweep_bit_for_bit(scene):
     )
     frames = []
     for serial in (True, False):
-        sim = solver(mesh, capsules, params, serial=serial)
-        out = []
-        for f in range(10):
-            pos, rot = finger_track(f, 4) if scene == "finger" else still_track(4)
-            sim.set_pose_track(pos, rot)
-            out.append(sim.simulate(DT, 4))
-        frames.append(np.array(out))
+        frames.append(_ten_frames(solver(mesh, capsules, params, serial=serial), scene))
     assert np.array_equal(frames[0], frames[1])
 
 
@@ -249,12 +253,7 @@ def test_two_threads_step_the_garment_as_one_thread_does_bit_for_bit(scene):
     for threads in (1, 2):
         sim = solver(mesh, capsules, SolverParams(cpu_parts=2), adaptive_threads=False)
         sim.threads = threads
-        out = []
-        for f in range(10):
-            pos, rot = finger_track(f, 4) if scene == "finger" else still_track(4)
-            sim.set_pose_track(pos, rot)
-            out.append(sim.simulate(DT, 4))
-        frames.append(np.array(out))
+        frames.append(_ten_frames(sim, scene))
         if threads == 2:
             assert sim.frames_two_threads + sim.stalls == 10
     assert np.array_equal(frames[0], frames[1])
