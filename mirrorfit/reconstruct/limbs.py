@@ -86,23 +86,13 @@ def swing_limbs(
     matching may share its nearest one within the gate; world: the joints' world positions
     and rotations for `values` when the caller has them (saves a forward kinematics)."""
     out = np.array(values, dtype=np.float64, copy=True)
-    roles = find_roles(skeleton)
-    swung_parts = _limb_parts(anchors, roles, parts, with_middle=about_middle)
-    if about_middle:
-        swung_parts = [(p, middle, None) for p, _, middle in swung_parts]
-    if not swung_parts:
-        return out, 0
-    world_pos, world_rot = forward_kinematics(skeleton, out) if world is None else world
-    points = anchor_points(anchors, world_pos, world_rot)  # (F, P, 3)
-    matches = _match_blobs(points, blobs, boxes, camera, gate, shared_blobs)
-    k_inv = np.linalg.inv(camera.K)
+    world_pos, world_rot, points, limbs = _matched_limbs(
+        skeleton, out, anchors, blobs, boxes, camera, gate, parts, about_middle, shared_blobs,
+        world,
+    )  # fmt: skip
     n_swung = 0
-    for p, pivot_joint, _ in swung_parts:
-        chosen = [(f, xy) for f, part, xy in matches if part == p]
-        if not chosen:
-            continue
-        frames = np.array([f for f, _ in chosen])
-        rays = _world_rays(camera, np.array([xy for _, xy in chosen]), k_inv)
+    for p, upper_joint, middle_joint, frames, rays in limbs:
+        pivot_joint = middle_joint if about_middle else upper_joint
         pivot, end = world_pos[frames, pivot_joint], points[frames, p]
         target = _targets_on_rays(pivot, end, camera.center[None], rays)
         swing = _rotations_between(end - pivot, target - pivot)
@@ -111,11 +101,9 @@ def swing_limbs(
         if not ok.any():
             continue
         frames = frames[ok]
-        swing = rotvec_to_matrix(swing[ok] * share)
-        parent = skeleton.parents[pivot_joint]
-        parent_rot = world_rot[frames, parent] if parent >= 0 else np.eye(3)[None]
-        local = np.swapaxes(parent_rot, 1, 2) @ swing @ world_rot[frames, pivot_joint]
-        _set_rotation(out, skeleton, pivot_joint, frames, local)
+        _turn_joint(
+            out, skeleton, world_rot, pivot_joint, frames, rotvec_to_matrix(swing[ok] * share)
+        )
         n_swung += len(frames)
     return out, n_swung
 
@@ -136,6 +124,38 @@ def _limb_parts(anchors: SkinAnchors, roles: dict, parts, with_middle: bool) -> 
             continue
         found.append((p, roles[PIVOT_ROLES[part]], middle))
     return found
+
+
+def _matched_limbs(
+    skeleton: Skeleton,
+    values: np.ndarray,
+    anchors: SkinAnchors,
+    blobs: list[np.ndarray],
+    boxes: np.ndarray,
+    camera: Camera,
+    gate: float,
+    parts: tuple[str, ...],
+    with_middle: bool,
+    shared_blobs: bool,
+    world: tuple[np.ndarray, np.ndarray] | None,
+):
+    """The joints' world positions and rotations, the anchor points (F, P, 3), and per limb
+    with a matched blob (anchor index, upper joint, middle joint, frames, world rays)."""
+    limbs = _limb_parts(anchors, find_roles(skeleton), parts, with_middle)
+    if not limbs:
+        return None, None, None, []
+    world_pos, world_rot = forward_kinematics(skeleton, values) if world is None else world
+    points = anchor_points(anchors, world_pos, world_rot)
+    matches = _match_blobs(points, blobs, boxes, camera, gate, shared_blobs)
+    k_inv = np.linalg.inv(camera.K)
+    matched = []
+    for p, upper_joint, middle_joint in limbs:
+        chosen = [(f, xy) for f, part, xy in matches if part == p]
+        if chosen:
+            frames = np.array([f for f, _ in chosen])
+            rays = _world_rays(camera, np.array([xy for _, xy in chosen]), k_inv)
+            matched.append((p, upper_joint, middle_joint, frames, rays))
+    return world_pos, world_rot, points, matched
 
 
 def _match_blobs(points, blobs, boxes, camera: Camera, gate: float, shared: bool = False) -> list:
@@ -164,6 +184,15 @@ def _world_rays(camera: Camera, pixels: np.ndarray, k_inv: np.ndarray) -> np.nda
     """(N, 3) world directions of the viewing rays through pixels (N, 2)."""
     ideal = undistort_pixels(camera, pixels)
     return np.c_[ideal, np.ones(len(ideal))] @ k_inv.T @ camera.R
+
+
+def _turn_joint(out, skeleton: Skeleton, world_rot, joint: int, frames, turn: np.ndarray) -> None:
+    """Premultiply the joint's world rotation in `frames` by `turn` (N, 3, 3): its rotation
+    channels take the new local rotation, its parent's world rotation as it was."""
+    parent = skeleton.parents[joint]
+    parent_rot = world_rot[frames, parent] if parent >= 0 else np.eye(3)[None]
+    local = np.swapaxes(parent_rot, 1, 2) @ turn @ world_rot[frames, joint]
+    _set_rotation(out, skeleton, joint, frames, local)
 
 
 def _set_rotation(out, skeleton: Skeleton, joint: int, frames, local: np.ndarray) -> None:
@@ -196,22 +225,12 @@ def reach_limbs(
     Moves whose swing or bend exceeds `max_swing_deg`, and straight limbs that would have to
     bend (no bend plane), are left out."""
     out = np.array(values, dtype=np.float64, copy=True)
-    roles = find_roles(skeleton)
-    limbs = _limb_parts(anchors, roles, parts, with_middle=True)
-    if not limbs:
-        return out, 0
-    world_pos, world_rot = forward_kinematics(skeleton, out) if world is None else world
-    points = anchor_points(anchors, world_pos, world_rot)
-    matches = _match_blobs(points, blobs, boxes, camera, gate, shared_blobs)
-    k_inv = np.linalg.inv(camera.K)
+    world_pos, world_rot, points, limbs = _matched_limbs(
+        skeleton, out, anchors, blobs, boxes, camera, gate, parts, True, shared_blobs, world
+    )
     n_moved = 0
-    for p, pivot_joint, middle_joint in limbs:
-        chosen = [(f, xy) for f, part, xy in matches if part == p]
-        if not chosen:
-            continue
-        frames = np.array([f for f, _ in chosen])
-        rays = _world_rays(camera, np.array([xy for _, xy in chosen]), k_inv)
-        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    for p, pivot_joint, middle_joint, frames, rays in limbs:
+        rays = rays / np.linalg.norm(rays, axis=1, keepdims=True)
         pivot = world_pos[frames, pivot_joint]
         middle = world_pos[frames, middle_joint]
         end = points[frames, p]
@@ -249,24 +268,10 @@ def reach_limbs(
         if not ok.any():
             continue
         frames = frames[ok]
-        swing_m, bend_m = rotvec_to_matrix(swing[ok]), rotvec_to_matrix(bend[ok])
-        pivot_rot = world_rot[frames, pivot_joint]
-        parent = skeleton.parents[pivot_joint]
-        parent_rot = world_rot[frames, parent] if parent >= 0 else np.eye(3)[None]
-        _set_rotation(
-            out, skeleton, pivot_joint, frames, np.swapaxes(parent_rot, 1, 2) @ swing_m @ pivot_rot
-        )
+        _turn_joint(out, skeleton, world_rot, pivot_joint, frames, rotvec_to_matrix(swing[ok]))
         # The middle joint's parent swings with the limb, so its local rotation takes the
         # bend alone.
-        mid_parent_rot = world_rot[frames, skeleton.parents[middle_joint]]
-        mid_rot = world_rot[frames, middle_joint]
-        _set_rotation(
-            out,
-            skeleton,
-            middle_joint,
-            frames,
-            np.swapaxes(mid_parent_rot, 1, 2) @ bend_m @ mid_rot,
-        )
+        _turn_joint(out, skeleton, world_rot, middle_joint, frames, rotvec_to_matrix(bend[ok]))
         n_moved += len(frames)
     return out, n_moved
 
