@@ -15,10 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
-import imageio_ffmpeg
 import numpy as np
 
-from mirrorfit.errors import InputError
+from mirrorfit.io.raw_video import open_raw, raw_frames
 from mirrorfit.read_ahead import ReadAhead
 
 ROUNDING_OFFSET = 1  # levels subtracted after OpenCV's conversion (see the module doc)
@@ -114,23 +113,13 @@ class VideoFrames:
 
     def _open(self) -> None:
         yuv = self._want_yuv
-        try:
-            meta = None
-            if yuv:
-                self._reader = imageio_ffmpeg.read_frames(
-                    str(self.path), pix_fmt="yuv420p", bits_per_pixel=12
-                )
-                meta = next(self._reader)
-                if meta["size"][0] % 2 or meta["size"][1] % 2:
-                    self._reader.close()
-                    yuv = False
-            if not yuv:
-                self._reader = imageio_ffmpeg.read_frames(str(self.path))
-                meta = next(self._reader)
-        except (OSError, RuntimeError, StopIteration) as exc:
-            text = str(exc).strip().splitlines()
-            problem = text[0] if text else exc
-            raise InputError(self.path, f"not a readable video ({problem})") from None
+        if yuv:
+            self._reader, meta = open_raw(self.path, "yuv420p")
+            if meta["size"][0] % 2 or meta["size"][1] % 2:
+                self._reader.close()
+                yuv = False
+        if not yuv:
+            self._reader, meta = open_raw(self.path)
         self.yuv = yuv
         self._fps = float(meta.get("fps") or 0.0) or None
         self._size = tuple(int(v) for v in meta["size"])
@@ -153,16 +142,11 @@ class VideoFrames:
 
     def _decoded(self) -> Iterator[np.ndarray | YuvFrame]:
         width, height = self.size
-        try:
-            for raw in self._reader:
-                if self.yuv:
-                    yield YuvFrame.from_bytes(raw, width, height)
-                else:
-                    yield np.frombuffer(raw, dtype=np.uint8).reshape(height, width, 3)
-        except (OSError, RuntimeError) as exc:
-            raise InputError(self.path, f"video ended with an error ({exc})") from None
-        finally:
-            self._reader.close()
+        for raw in raw_frames(self._reader, self.path):
+            if self.yuv:
+                yield YuvFrame.from_bytes(raw, width, height)
+            else:
+                yield np.frombuffer(raw, dtype=np.uint8).reshape(height, width, 3)
 
     def __iter__(self) -> Iterator[np.ndarray | YuvFrame]:
         return self._frames

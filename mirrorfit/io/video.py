@@ -22,6 +22,7 @@ import imageio_ffmpeg
 import numpy as np
 
 from mirrorfit.errors import InputError, OutputError
+from mirrorfit.io.raw_video import open_raw, raw_frames
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".m4v")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -156,23 +157,13 @@ def read_frames(source: str | Path, pix_fmt: str = "rgb24") -> Iterator[np.ndarr
         return
     if not source.is_file():
         raise InputError(source, "no such video file or frame folder")
-    bits = 24 if pix_fmt == "rgb24" else 12
-    try:
-        reader = imageio_ffmpeg.read_frames(str(source), pix_fmt=pix_fmt, bits_per_pixel=bits)
-        meta = next(reader)
-    except (OSError, RuntimeError, StopIteration) as exc:
-        raise InputError(source, f"not a readable video ({str(exc).splitlines()[0]})") from None
+    reader, meta = open_raw(source, pix_fmt)
     shape = frame_shape(meta["size"], pix_fmt)
     if pix_fmt == "yuv420p" and (meta["size"][0] % 2 or meta["size"][1] % 2):
         reader.close()
         raise InputError(source, "yuv420p frames need an even width and height")
-    try:
-        for raw in reader:
-            yield np.frombuffer(raw, dtype=np.uint8).reshape(shape)
-    except (OSError, RuntimeError) as exc:
-        raise InputError(source, f"video ended with an error ({exc})") from None
-    finally:
-        reader.close()
+    for raw in raw_frames(reader, source):
+        yield np.frombuffer(raw, dtype=np.uint8).reshape(shape)
 
 
 def video_fps(source: str | Path) -> float | None:
@@ -180,12 +171,8 @@ def video_fps(source: str | Path) -> float | None:
     source = Path(source)
     if source.is_dir():
         return None
-    try:
-        reader = imageio_ffmpeg.read_frames(str(source))
-        meta = next(reader)
-        reader.close()
-    except (OSError, RuntimeError, StopIteration) as exc:
-        raise InputError(source, f"not a readable video ({exc})") from None
+    reader, meta = open_raw(source)
+    reader.close()
     return float(meta.get("fps") or 0.0) or None
 
 
@@ -238,12 +225,7 @@ def probe_video(source: str | Path) -> VideoInfo:
         return VideoInfo(len(files), (first.shape[1], first.shape[0]), None)
     if not source.is_file():
         raise InputError(source, "no such video file or frame folder")
-    try:
-        reader = imageio_ffmpeg.read_frames(str(source))
-        meta = next(reader)
-        reader.close()
-    except (OSError, RuntimeError, StopIteration) as exc:
-        text = str(exc).strip().splitlines()
-        raise InputError(source, f"not a readable video ({text[0] if text else exc})") from None
+    reader, meta = open_raw(source)
+    reader.close()
     n_frames = count_frames(source)
     return VideoInfo(int(n_frames), tuple(int(v) for v in meta["size"]), meta.get("fps") or None)

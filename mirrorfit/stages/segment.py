@@ -17,9 +17,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import imageio_ffmpeg
-
 from mirrorfit.errors import InputError
+from mirrorfit.io.raw_video import open_raw, raw_frames
 from mirrorfit.progress import Progress, no_progress
 from mirrorfit.segment.config import SegmentConfig
 
@@ -70,12 +69,8 @@ def rgb_frames(video: Path):
 
         yield from read_frames(video)
         return
-    # io.video.read_frames' file branch, on imageio-ffmpeg directly (io.video imports OpenCV).
-    try:
-        reader = imageio_ffmpeg.read_frames(str(video), pix_fmt="yuv420p", bits_per_pixel=12)
-        meta = next(reader)
-    except (OSError, RuntimeError, StopIteration) as exc:
-        raise InputError(video, f"not a readable video ({str(exc).splitlines()[0]})") from None
+    # io.video.read_frames' file branch, on io.raw_video directly (io.video imports OpenCV).
+    reader, meta = open_raw(video, "yuv420p")
     import cv2
     import numpy as np
 
@@ -86,14 +81,9 @@ def rgb_frames(video: Path):
 
         yield from read_frames(video)
         return
-    try:
-        for raw in reader:
-            i420 = np.frombuffer(raw, dtype=np.uint8).reshape(height * 3 // 2, width)
-            yield cv2.cvtColor(i420, cv2.COLOR_YUV2RGB_I420)
-    except (OSError, RuntimeError) as exc:
-        raise InputError(video, f"video ended with an error ({exc})") from None
-    finally:
-        reader.close()
+    for raw in raw_frames(reader, video):
+        i420 = np.frombuffer(raw, dtype=np.uint8).reshape(height * 3 // 2, width)
+        yield cv2.cvtColor(i420, cv2.COLOR_YUV2RGB_I420)
 
 
 class _Decoder(threading.Thread):
